@@ -1,0 +1,3 @@
+from mavtraj.cli import main
+
+raise SystemExit(main())
