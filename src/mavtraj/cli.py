@@ -1,0 +1,50 @@
+"""The ``mavtraj`` command. Subcommands live in their own modules, each with ``add_parser``."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Sequence
+
+from mavtraj.errors import MavtrajError
+
+# Each module defines ``add_parser(subparsers)``; the parser it adds sets ``func(args) -> int``.
+_SUBCOMMAND_MODULES = (
+    "mavtraj.plan_cli",
+    "mavtraj.fly_cli",
+    "mavtraj.daemon_cli",
+    "mavtraj.replay_cli",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="mavtraj", description=__doc__)
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name in _SUBCOMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name:  # that subcommand is not built yet
+                continue
+            raise
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    level = logging.WARNING - 10 * min(args.verbose, 2)
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+    try:
+        rc: int = args.func(args)
+    except MavtrajError as exc:
+        print(f"mavtraj {args.command}: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"mavtraj {args.command}: interrupted", file=sys.stderr)
+        return 130
+    return rc
