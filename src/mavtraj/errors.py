@@ -41,3 +41,11 @@ class LinkTimeoutError(LinkError, TimeoutError):
 
 class EngagementError(MavtrajError, RuntimeError):
     """The autopilot refused to engage (mode change or arming refused or overridden)."""
+
+
+class AutopilotMismatchError(EngagementError):
+    """The autopilot is not the kind the user said (``--autopilot``); mavtraj will not engage."""
+
+
+class FlightAbortedError(MavtrajError, RuntimeError):
+    """A flight that had started was ended early (pilot took over, link lost, watchdog)."""

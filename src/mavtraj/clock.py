@@ -1,0 +1,205 @@
+"""Clocks for deadline scheduling: one protocol, a wall clock, an autopilot-following clock, a
+manual clock for tests.
+
+Every clock counts seconds on its own time base. The streamer asks ``now()`` and
+``sleep_until(t)`` only, so the same code runs on the wall clock, on the autopilot's clock
+(when the autopilot simulation runs faster than real time) and on a simulated clock in tests.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from typing import Protocol, runtime_checkable
+
+from mavtraj.errors import InvalidInputError
+
+__all__ = ["AutopilotClock", "Clock", "ManualClock", "TimeSync", "WallClock"]
+
+_MAX_SLEEP_CHUNK_S = 0.05  # re-read the autopilot clock at least this often [s, wall]
+
+
+@runtime_checkable
+class Clock(Protocol):
+    """A monotonic time source that can sleep until a deadline on its own time base."""
+
+    def now(self) -> float:
+        """Current time [s] on this clock's time base (monotonic, never decreasing)."""
+        ...
+
+    def sleep_until(self, t_s: float) -> None:
+        """Return once ``now() >= t_s`` (at once if that is already so)."""
+        ...
+
+    def stamp(self, autopilot_time_s: float | None, local_s: float) -> float:
+        """Map a telemetry sample to this clock's time base.
+
+        ``autopilot_time_s`` is the autopilot's own stamp (time_boot_ms / 1000) or None;
+        ``local_s`` is :func:`time.monotonic` when the sample arrived.
+        """
+        ...
+
+
+class WallClock:
+    """The monotonic wall clock; sleeps to an absolute deadline (no accumulation)."""
+
+    def now(self) -> float:
+        return time.monotonic()
+
+    def sleep_until(self, t_s: float) -> None:
+        while True:
+            remaining = t_s - time.monotonic()
+            if remaining <= 0.0:
+                return
+            time.sleep(remaining)
+
+    def stamp(self, autopilot_time_s: float | None, local_s: float) -> float:
+        return local_s
+
+
+class ManualClock:
+    """A simulated clock for tests: ``sleep_until`` jumps time forward, nothing really waits.
+
+    ``on_advance`` (optional) is called with the new time after each jump, so a test can
+    step a simulated vehicle in lock-step with the streamer.
+    """
+
+    def __init__(self, start_s: float = 0.0) -> None:
+        self._t = float(start_s)
+        self._lock = threading.Lock()
+
+    def now(self) -> float:
+        with self._lock:
+            return self._t
+
+    def advance(self, dt_s: float) -> None:
+        """Move time forward by ``dt_s`` (>= 0) [s]."""
+        if not dt_s >= 0.0:
+            raise InvalidInputError(f"ManualClock.advance: dt_s must be >= 0, got {dt_s!r}")
+        with self._lock:
+            self._t += dt_s
+
+    def sleep_until(self, t_s: float) -> None:
+        with self._lock:
+            if t_s > self._t:
+                self._t = float(t_s)
+
+    def stamp(self, autopilot_time_s: float | None, local_s: float) -> float:
+        return local_s
+
+
+class TimeSync:
+    """Estimates the autopilot's clock from (autopilot stamp, local arrival time) pairs.
+
+    Fits ``autopilot = offset + rate · local`` by least squares over a sliding window, so a
+    simulated autopilot running K times faster than real time gives ``rate ≈ K``. A reboot
+    (the autopilot's stamp jumps back) clears the history. Thread-safe: the link's receive
+    thread calls :meth:`observe`, the streamer reads :meth:`estimate`.
+    """
+
+    def __init__(self, window_s: float = 3.0, refit_every: int = 5) -> None:
+        if not window_s > 0.0:
+            raise InvalidInputError(f"TimeSync: window_s must be > 0, got {window_s!r}")
+        self._window_s = window_s
+        self._refit_every = max(1, int(refit_every))
+        self._samples: deque[tuple[float, float]] = deque()
+        self._count = 0
+        self._fit: tuple[float, float] | None = None  # (offset_s, rate)
+        self._lock = threading.Lock()
+
+    def observe(self, autopilot_time_s: float, local_s: float) -> None:
+        """Add one sample: the autopilot's stamp [s] and local arrival time [s, monotonic]."""
+        with self._lock:
+            if self._samples and autopilot_time_s < self._samples[-1][1] - 1.0:
+                self._samples.clear()  # autopilot rebooted
+                self._fit = None
+            self._samples.append((local_s, autopilot_time_s))
+            while self._samples and self._samples[0][0] < local_s - self._window_s:
+                self._samples.popleft()
+            self._count += 1
+            if self._fit is None or self._count % self._refit_every == 0:
+                self._refit()
+
+    def _refit(self) -> None:
+        n = len(self._samples)
+        if n < 2:
+            loc, ap = self._samples[-1]
+            self._fit = (ap - loc, 1.0)
+            return
+        l0 = self._samples[0][0]
+        sx = sy = sxx = sxy = 0.0
+        for loc, ap in self._samples:
+            x = loc - l0
+            sx += x
+            sy += ap
+            sxx += x * x
+            sxy += x * ap
+        den = n * sxx - sx * sx
+        if den <= 1e-12 or (self._samples[-1][0] - l0) < 0.2:
+            rate = self._fit[1] if self._fit is not None else 1.0
+            offset_at_l0 = sy / n - rate * (sx / n)
+        else:
+            rate = (n * sxy - sx * sy) / den
+            offset_at_l0 = (sy - rate * sx) / n
+        # Lower envelope: arrival delay only ever makes the autopilot look late, never early.
+        lead = max(ap - (offset_at_l0 + rate * (loc - l0)) for loc, ap in self._samples)
+        self._fit = (offset_at_l0 + lead - rate * l0, rate)
+
+    def estimate(self) -> tuple[float, float] | None:
+        """``(offset_s, rate)``: autopilot ≈ offset + rate · local; None before any sample."""
+        with self._lock:
+            return self._fit
+
+    @property
+    def sample_count(self) -> int:
+        with self._lock:
+            return self._count
+
+
+class AutopilotClock:
+    """Follows the autopilot's time base (time_boot_ms / SYSTEM_TIME) through a :class:`TimeSync`.
+
+    Use this when the autopilot (or its simulator) runs faster or slower than real time:
+    setpoint deadlines and telemetry stamps are then on the autopilot's own seconds.
+    """
+
+    def __init__(self, sync: TimeSync) -> None:
+        self._sync = sync
+        self._last = float("-inf")
+        self._lock = threading.Lock()
+
+    @property
+    def rate(self) -> float:
+        """Autopilot seconds per wall second (1.0 before any sample)."""
+        fit = self._sync.estimate()
+        return 1.0 if fit is None else fit[1]
+
+    def _raw(self, local_s: float) -> float:
+        fit = self._sync.estimate()
+        if fit is None:
+            return local_s
+        offset, rate = fit
+        return offset + rate * local_s
+
+    def now(self) -> float:
+        t = self._raw(time.monotonic())
+        with self._lock:
+            if t < self._last:
+                t = self._last  # a refit must never make time run backwards
+            self._last = t
+            return t
+
+    def sleep_until(self, t_s: float) -> None:
+        while True:
+            remaining = t_s - self.now()
+            if remaining <= 0.0:
+                return
+            rate = self.rate
+            wall = remaining / rate if rate > 1e-6 else remaining
+            time.sleep(min(wall, _MAX_SLEEP_CHUNK_S))
+
+    def stamp(self, autopilot_time_s: float | None, local_s: float) -> float:
+        if autopilot_time_s is not None:
+            return autopilot_time_s
+        return self._raw(local_s)

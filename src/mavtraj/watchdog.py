@@ -1,0 +1,102 @@
+"""The flight watchdog: a pure decision from (plan, latest state, link health) to an action.
+
+No sockets, no clock: the caller passes the planned position at the telemetry sample's time,
+and the watchdog answers continue / replan / hold / abort with a reason.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+from mavtraj.errors import InvalidInputError
+from mavtraj.link.base import LinkHealth, VehicleState
+
+__all__ = ["Action", "Decision", "Reason", "WatchdogLimits", "decide"]
+
+Vec3 = tuple[float, float, float]
+
+
+class Action(enum.Enum):
+    CONTINUE = "continue"
+    REPLAN = "replan"  # plan again from the measured state to the same goal
+    HOLD = "hold"  # stop the plan, hold where the vehicle is, keep control
+    ABORT = "abort"  # stop streaming now, hand control back
+
+
+class Reason(enum.Enum):
+    NOMINAL = "nominal"
+    LINK_LOST = "link_lost"  # no autopilot HEARTBEAT
+    TELEMETRY_LOST = "telemetry_lost"  # no position telemetry
+    PILOT_TAKEOVER = "pilot_takeover"  # the mode left OFFBOARD/GUIDED without us
+    DISARMED = "disarmed"
+    DEVIATION = "deviation"  # tracking error above the replan threshold
+    LARGE_DEVIATION = "large_deviation"  # tracking error beyond what a replan should fix
+
+
+@dataclass(frozen=True, slots=True)
+class WatchdogLimits:
+    """Thresholds. Ages [s] on the wall clock; deviations [m]."""
+
+    heartbeat_timeout_s: float = 3.0  # ~3 missed 1 Hz heartbeats
+    telemetry_timeout_s: float = 1.0
+    replan_deviation_m: float = 1.5
+    hold_deviation_m: float = 10.0
+    max_replans: int = 3
+
+    def __post_init__(self) -> None:
+        for name in (
+            "heartbeat_timeout_s",
+            "telemetry_timeout_s",
+            "replan_deviation_m",
+            "hold_deviation_m",
+        ):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise InvalidInputError(f"WatchdogLimits.{name} must be > 0, got {v!r}")
+        if self.hold_deviation_m <= self.replan_deviation_m:
+            raise InvalidInputError(
+                "WatchdogLimits.hold_deviation_m must exceed replan_deviation_m, got "
+                f"{self.hold_deviation_m!r} <= {self.replan_deviation_m!r}"
+            )
+        if self.max_replans < 0:
+            raise InvalidInputError(
+                f"WatchdogLimits.max_replans must be >= 0, got {self.max_replans}"
+            )
+
+
+@dataclass(frozen=True, slots=True)
+class Decision:
+    action: Action
+    reason: Reason
+    deviation_m: float | None = None
+
+
+def decide(
+    expected_position_ned_m: Vec3 | None,
+    state: VehicleState,
+    health: LinkHealth,
+    replans_done: int,
+    limits: WatchdogLimits = WatchdogLimits(),
+) -> Decision:
+    """What to do now. ``expected_position_ned_m`` is the plan at the state's sample time
+    (None when no plan is being flown, e.g. while holding)."""
+    if not health.heartbeat_age_s <= limits.heartbeat_timeout_s:
+        return Decision(Action.ABORT, Reason.LINK_LOST)
+    if not state.in_guided_mode:
+        return Decision(Action.ABORT, Reason.PILOT_TAKEOVER)
+    if not state.armed:
+        return Decision(Action.ABORT, Reason.DISARMED)
+    if not health.telemetry_age_s <= limits.telemetry_timeout_s or state.position_ned_m is None:
+        return Decision(Action.HOLD, Reason.TELEMETRY_LOST)
+    if expected_position_ned_m is None:
+        return Decision(Action.CONTINUE, Reason.NOMINAL)
+    dev = math.dist(state.position_ned_m, expected_position_ned_m)
+    if dev > limits.hold_deviation_m:
+        return Decision(Action.HOLD, Reason.LARGE_DEVIATION, dev)
+    if dev > limits.replan_deviation_m:
+        if replans_done < limits.max_replans:
+            return Decision(Action.REPLAN, Reason.DEVIATION, dev)
+        return Decision(Action.HOLD, Reason.DEVIATION, dev)
+    return Decision(Action.CONTINUE, Reason.NOMINAL, dev)
