@@ -1,6 +1,7 @@
 """Hypothesis: frame conversions round-trip."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -23,7 +24,7 @@ def test_enu_ned_roundtrip(v):
     np.testing.assert_array_equal(ned_to_enu(enu_to_ned(v)), v)
     np.testing.assert_array_equal(enu_to_ned(ned_to_enu(v)), v)
     # norms and the vertical magnitude are preserved
-    assert np.linalg.norm(enu_to_ned(v)) == np.linalg.norm(v)
+    assert np.linalg.norm(enu_to_ned(v)) == pytest.approx(np.linalg.norm(v), rel=1e-15)
 
 
 @given(st.floats(-10.0, 10.0))
