@@ -21,6 +21,7 @@ __all__ = [
     "FlightMode",
     "LandedState",
     "LinkHealth",
+    "PositionSample",
     "VehicleState",
 ]
 
@@ -79,6 +80,16 @@ class VehicleState:
     @property
     def has_position(self) -> bool:
         return self.position_ned_m is not None and self.velocity_ned_m_s is not None
+
+
+@dataclass(frozen=True, slots=True)
+class PositionSample:
+    """One LOCAL_POSITION_NED-like sample: autopilot stamp [s] (or None), arrival [s, monotonic]."""
+
+    autopilot_s: float | None
+    local_s: float
+    position_ned_m: Vec3
+    velocity_ned_m_s: Vec3
 
 
 @dataclass(frozen=True, slots=True)
@@ -149,6 +160,23 @@ class AutopilotLink(ABC):
     @property
     @abstractmethod
     def kind(self) -> AutopilotKind: ...
+
+    def drain_positions(self) -> list[PositionSample]:
+        """Position samples received since the last call (oldest first).
+
+        The default polls :meth:`state` and so sees at most one sample per call.
+        """
+        st = self.state()
+        if st.position_ned_m is None or st.velocity_ned_m_s is None or st.position_local_s is None:
+            return []
+        if st.position_local_s == getattr(self, "_drain_last", None):
+            return []
+        self._drain_last = st.position_local_s
+        return [
+            PositionSample(
+                st.position_autopilot_s, st.position_local_s, st.position_ned_m, st.velocity_ned_m_s
+            )
+        ]
 
     def stop_setpoints(self) -> None:  # noqa: B027 - optional hook
         """Tell the backend that the stream ended on purpose (MAVSDK: stop its own resend)."""

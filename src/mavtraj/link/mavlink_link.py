@@ -39,6 +39,7 @@ from mavtraj.link.base import (
     FlightMode,
     LandedState,
     LinkHealth,
+    PositionSample,
     VehicleState,
 )
 from mavtraj.link.tlog import TlogWriter
@@ -222,6 +223,7 @@ class MavlinkLink(AutopilotLink):
         self._pos_rate = _Rate()
         self._setpoints_sent = 0
         self._recv_error: BaseException | None = None
+        self._positions: deque[PositionSample] = deque(maxlen=20000)
 
     # ------------------------------------------------------------------ transport
     @property
@@ -371,6 +373,7 @@ class MavlinkLink(AutopilotLink):
                 self._pos_local = now
                 self._pos_ap = msg.time_boot_ms / 1000.0
                 self._pos_rate.add(now)
+                self._positions.append(PositionSample(self._pos_ap, now, self._pos, self._vel))
                 self.sync.observe(msg.time_boot_ms / 1000.0, now)
                 self._cv.notify_all()
             elif mtype == "ATTITUDE":
@@ -394,6 +397,12 @@ class MavlinkLink(AutopilotLink):
                     return False
                 self._cv.wait(min(remaining, 0.1))
             return True
+
+    def drain_positions(self) -> list[PositionSample]:
+        with self._cv:
+            out = list(self._positions)
+            self._positions.clear()
+        return out
 
     def recent_statustext(self, since_local_s: float) -> list[str]:
         with self._cv:
