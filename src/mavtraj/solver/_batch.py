@@ -1,0 +1,235 @@
+"""solve_many(): the exact solution vectorised over many boundary-value problems (numpy)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from mavtraj.errors import InvalidInputError
+from mavtraj.solver._kernel import _C11_LONG, _C12_LONG, G_SERIES_MAX_X
+from mavtraj.solver._trajectory import FloatArray
+from mavtraj.solver._types import BoundaryState, Vehicle
+
+__all__ = ["BatchSolution", "solve_many"]
+
+NDArrayBool = NDArray[np.bool_]
+_CHUNK = 8192  # rows per pass: keeps the temporaries in cache
+
+
+@dataclass(frozen=True, slots=True)
+class BatchSolution:
+    """Costs J (N,) and durations [s] (N,) of N exact solves; ``converged`` (N,) bool."""
+
+    cost: FloatArray
+    duration_s: FloatArray
+    drag_kg_s: FloatArray
+    converged: NDArrayBool
+
+
+def _gram_v(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    em = np.expm1(-x)
+    e = 1.0 + em
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f1 = np.where(x > 0.0, -em / x, 1.0)
+        f2 = np.where(x > 0.0, -em * (2.0 + em) / (2.0 * x), 1.0)
+        g11 = (1.0 - 2.0 * f1 + f2) / (x * x)
+        g12 = (f1 - f2) / x
+    small = x < G_SERIES_MAX_X
+    if np.any(small):
+        xs = x[small]
+        s11 = np.zeros_like(xs)
+        for c in reversed(_C11_LONG):
+            s11 *= xs
+            s11 += c
+        s12 = np.zeros_like(xs)
+        for c in reversed(_C12_LONG):
+            s12 *= xs
+            s12 += c
+        g11[small] = s11
+        g12[small] = s12
+    return f1, g11, g12, f2, e
+
+
+def _exact_v(
+    x0: FloatArray, xf: FloatArray, m: float, kd: FloatArray, tf: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """(J_u, H_u) for rows of x0, xf (n, 6), kd (n,), tf (n,)."""
+    alpha = kd / m
+    q = alpha * tf
+    f1, g11, g12, g22, e = _gram_v(q)
+    a11 = tf**3 * g11
+    a12 = tf * tf * g12
+    a22 = tf * g22
+    inv = (m * m) / (a11 * a22 - a12 * a12)
+    p0, v0, pf, vf = x0[:, :3], x0[:, 3:], xf[:, :3], xf[:, 3:]
+    d1 = pf - p0 - v0 * (tf * f1)[:, None]
+    d2 = vf - v0 * e[:, None]
+    l1 = (a22[:, None] * d1 - a12[:, None] * d2) * inv[:, None]
+    l2 = (a11[:, None] * d2 - a12[:, None] * d1) * inv[:, None]
+    ju = 0.5 * np.einsum("ij,ij->i", d1, l1) + 0.5 * np.einsum("ij,ij->i", d2, l2)
+    hu = -0.5 * np.einsum("ij,ij->i", l2, l2) / (m * m) - np.einsum(
+        "ij,ij->i", vf, l1 - alpha[:, None] * l2
+    )
+    return ju, hu
+
+
+def _as_states(name: str, a: ArrayLike) -> FloatArray:
+    arr = np.asarray(a, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 6:
+        raise InvalidInputError(
+            f"solve_many.{name} must have shape (N, 6) (position then velocity), got {arr.shape}"
+        )
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        r, c = np.argwhere(bad)[0]
+        raise InvalidInputError(f"solve_many.{name}[{r}, {c}] must be finite, got {arr[r, c]!r}")
+    return arr
+
+
+def solve_many(
+    starts: ArrayLike,
+    goals: ArrayLike,
+    vehicle: Vehicle,
+    duration_s: ArrayLike | None = None,
+) -> BatchSolution:
+    """Exact solves for N problems at once: fixed ``duration_s`` (N,) or free time (None).
+
+    Args:
+        starts, goals: (N, 6) arrays, position then velocity, in the vehicle's frame.
+        vehicle: shared by all rows.
+        duration_s: (N,) fixed durations [s], or None for the optimal free final time
+            (the root of dJ/dtf = 0, found by a vectorised safeguarded secant iteration).
+    """
+    x0 = _as_states("starts", starts)
+    xf = _as_states("goals", goals)
+    if x0.shape != xf.shape:
+        raise InvalidInputError(
+            f"solve_many.starts and goals must have the same shape, got {x0.shape} and {xf.shape}"
+        )
+    n = x0.shape[0]
+    m = vehicle.mass_kg
+    dp = xf[:, :3] - x0[:, :3]
+    dv = xf[:, 3:] - x0[:, 3:]
+    dist = np.sqrt(np.einsum("ij,ij->i", dp, dp))
+    if duration_s is None:
+        tf, ok = _free_time_v(x0, xf, vehicle, dist)
+    else:
+        tf = np.asarray(duration_s, dtype=np.float64).reshape(-1)
+        if tf.shape != (n,):
+            raise InvalidInputError(f"solve_many.duration_s must have shape ({n},), got {tf.shape}")
+        bad = ~(np.isfinite(tf) & (tf > 0.0))
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise InvalidInputError(
+                f"solve_many.duration_s[{i}] must be finite and > 0, got {tf[i]!r}"
+            )
+        ok = np.ones(n, dtype=bool)
+    kd = _kd_v(vehicle, dist, tf)
+    cost = np.empty(n)
+    for s in range(0, n, _CHUNK):
+        sl = slice(s, s + _CHUNK)
+        ju, _ = _exact_v(x0[sl], xf[sl], m, kd[sl], tf[sl])
+        ge = np.asarray(vehicle.gravity_m_s2) + (kd[sl] / m)[:, None] * np.asarray(vehicle.wind_m_s)
+        bnd = -m * np.einsum("ij,ij->i", ge, m * dv[sl] + kd[sl, None] * dp[sl])
+        hover = 0.5 * m * m * np.einsum("ij,ij->i", ge, ge) + vehicle.time_weight
+        cost[sl] = ju + bnd + hover * tf[sl]
+    return BatchSolution(cost=cost, duration_s=tf, drag_kg_s=kd, converged=ok)
+
+
+def _kd_v(vehicle: Vehicle, dist: FloatArray, tf: FloatArray) -> FloatArray:
+    if vehicle.aero is None:
+        return np.full(tf.shape, vehicle.drag_kg_s)
+    return vehicle.aero.kd_per_speed * dist / tf
+
+
+def _free_time_v(
+    x0: FloatArray, xf: FloatArray, vehicle: Vehicle, dist: FloatArray
+) -> tuple[FloatArray, NDArrayBool]:
+    if vehicle.aero is not None:
+        from mavtraj.solver._solve import solve
+
+        tf = np.empty(x0.shape[0])
+        ok = np.ones(x0.shape[0], dtype=bool)
+        for i in range(x0.shape[0]):
+            sol = solve(
+                BoundaryState.from_array(x0[i]),
+                BoundaryState.from_array(xf[i]),
+                vehicle,
+                method="exact",
+            )
+            tf[i] = sol.duration_s
+            ok[i] = sol.status != "infeasible"
+        return tf, ok
+    m, kd = vehicle.mass_kg, vehicle.drag_kg_s
+    ge = np.asarray(vehicle.effective_gravity(kd))
+    c = 0.5 * m * m * float(ge @ ge) + vehicle.time_weight
+    if c <= 0.0:
+        raise InvalidInputError(
+            "solve_many: no finite optimal duration with time_weight = 0 and no gravity; "
+            "give duration_s"
+        )
+    n = x0.shape[0]
+    tf = np.empty(n)
+    ok = np.empty(n, dtype=bool)
+    for s in range(0, n, _CHUNK):
+        sl = slice(s, s + _CHUNK)
+        tf[sl], ok[sl] = _root_chunk(x0[sl], xf[sl], m, kd, c)
+    return tf, ok
+
+
+def _root_chunk(
+    x0: FloatArray, xf: FloatArray, m: float, kd: float, c: float
+) -> tuple[FloatArray, NDArrayBool]:
+    n = x0.shape[0]
+    kdv = np.full(n, kd)
+
+    def h(t: FloatArray, rows: Any = slice(None)) -> FloatArray:
+        return _exact_v(x0[rows], xf[rows], m, kdv[rows], t)[1] + c
+
+    # Guess: kd = 0 quartic's leading balance; then bracket by doubling/halving.
+    dp = xf[:, :3] - x0[:, :3]
+    a, b = x0[:, 3:], xf[:, 3:]
+    s0 = np.einsum("ij,ij->i", dp, dp)
+    s2 = np.einsum("ij,ij->i", a, a) + np.einsum("ij,ij->i", a, b) + np.einsum("ij,ij->i", b, b)
+    g = np.maximum(np.maximum((18 * m * m * s0 / c) ** 0.25, np.sqrt(2 * m * m * s2 / c)), 1e-6)
+    lo = g.copy()
+    hi = g.copy()
+    hg = h(g)
+    hlo = hg.copy()
+    hhi = hg.copy()
+    for _ in range(80):
+        up = hhi < 0.0
+        dn = hlo >= 0.0
+        if not (up.any() or dn.any()):
+            break
+        if up.any():
+            lo[up], hlo[up] = hi[up], hhi[up]
+            hi[up] *= 2.0
+            hhi[up] = h(hi[up], up)
+        if dn.any():
+            hi[dn], hhi[dn] = lo[dn], hlo[dn]
+            lo[dn] *= 0.5
+            hlo[dn] = h(lo[dn], dn)
+    ok = (hlo < 0.0) & (hhi >= 0.0)
+    # Illinois regula falsi on the bracket (superlinear, never leaves it).
+    side = np.zeros(n)
+    t = 0.5 * (lo + hi)
+    for _ in range(100):
+        t = (lo * hhi - hi * hlo) / (hhi - hlo)
+        t = np.where(np.isfinite(t) & (t > lo) & (t < hi), t, 0.5 * (lo + hi))
+        ht = h(t)
+        neg = ht < 0.0
+        lo = np.where(neg, t, lo)
+        hlo = np.where(neg, ht, hlo)
+        hi = np.where(neg, hi, t)
+        hhi = np.where(neg, hhi, ht)
+        # Illinois: halve the stale end's value when the same side moves twice.
+        hhi = np.where(neg & (side < 0), 0.5 * hhi, hhi)
+        hlo = np.where(~neg & (side > 0), 0.5 * hlo, hlo)
+        side = np.where(neg, -1.0, 1.0)
+        if np.all(hi - lo <= 1e-13 * hi):
+            break
+    return t, ok

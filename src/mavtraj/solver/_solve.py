@@ -1,0 +1,799 @@
+"""solve(): fixed or optimal free final time, exact or long-haul, with speed and thrust limits."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+from scipy.optimize import brentq, minimize_scalar
+
+from mavtraj.errors import InvalidInputError
+from mavtraj.solver._kernel import ExactAxes, exact_axes
+from mavtraj.solver._trajectory import FloatArray, Trajectory
+from mavtraj.solver._types import AeroDrag, BoundaryState, Vec3, Vehicle, finite_float
+
+__all__ = [
+    "LONG_HAUL_MIN_Q",
+    "Method",
+    "Problem",
+    "Solution",
+    "Status",
+    "solve",
+]
+
+Method = Literal["auto", "exact", "long_haul"]
+Status = Literal["ok", "limit_binding", "infeasible"]
+
+#: ``method="auto"`` considers the long-haul approximation only from this Q = kd tf / m on
+#: (the paper's Remark 2); it is then used only if its closed-form boundary defect is small.
+LONG_HAUL_MIN_Q = 3.0
+#: Default bound on the long-haul boundary defect for ``method="auto"`` [m] (and [m/s]).
+LONG_HAUL_TOL_M = 1e-6
+#: Poly-basis order: terms until q^k/k! falls below this (relative to the leading terms).
+_POLY_TRUNC = 1e-18
+#: Relative tolerance of the free-time and limit searches on the duration.
+_TF_RTOL = 1e-13
+#: How far (factor over the unconstrained optimum) a limit search may extend the duration.
+_MAX_STRETCH = 2.0**40
+
+
+@dataclass(frozen=True, slots=True)
+class Problem:
+    """Everything that determines a solve; ``repr`` is a pasteable call that reproduces it."""
+
+    start: BoundaryState
+    goal: BoundaryState
+    vehicle: Vehicle
+    duration_s: float | None = None
+    max_speed_m_s: float | None = None
+    max_thrust_n: float | None = None
+    method: Method = "auto"
+    long_haul_tol_m: float = LONG_HAUL_TOL_M
+
+    def __repr__(self) -> str:
+        args = [repr(self.start), repr(self.goal), repr(self.vehicle)]
+        for name in ("duration_s", "max_speed_m_s", "max_thrust_n"):
+            v = getattr(self, name)
+            if v is not None:
+                args.append(f"{name}={v!r}")
+        if self.method != "auto":
+            args.append(f"method={self.method!r}")
+        if self.long_haul_tol_m != LONG_HAUL_TOL_M:
+            args.append(f"long_haul_tol_m={self.long_haul_tol_m!r}")
+        return f"solve({', '.join(args)})"
+
+    def to_dict(self) -> dict[str, Any]:
+        v = self.vehicle
+        return {
+            "start": {
+                "position_m": list(self.start.position_m),
+                "velocity_m_s": list(self.start.velocity_m_s),
+            },
+            "goal": {
+                "position_m": list(self.goal.position_m),
+                "velocity_m_s": list(self.goal.velocity_m_s),
+            },
+            "vehicle": {
+                "mass_kg": v.mass_kg,
+                "drag_kg_s": v.drag_kg_s,
+                "time_weight": v.time_weight,
+                "gravity_m_s2": list(v.gravity_m_s2),
+                "wind_m_s": list(v.wind_m_s),
+                "aero": None
+                if v.aero is None
+                else {
+                    "drag_coefficient": v.aero.drag_coefficient,
+                    "length_m": v.aero.length_m,
+                    "air_density_kg_m3": v.aero.air_density_kg_m3,
+                },
+            },
+            "duration_s": self.duration_s,
+            "max_speed_m_s": self.max_speed_m_s,
+            "max_thrust_n": self.max_thrust_n,
+            "method": self.method,
+            "long_haul_tol_m": self.long_haul_tol_m,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Problem:
+        try:
+            veh = dict(d["vehicle"])
+            aero = veh.pop("aero", None)
+            return cls(
+                start=BoundaryState(**d["start"]),
+                goal=BoundaryState(**d["goal"]),
+                vehicle=Vehicle(**veh, aero=None if aero is None else AeroDrag(**aero)),
+                duration_s=d.get("duration_s"),
+                max_speed_m_s=d.get("max_speed_m_s"),
+                max_thrust_n=d.get("max_thrust_n"),
+                method=d.get("method", "auto"),
+                long_haul_tol_m=d.get("long_haul_tol_m", LONG_HAUL_TOL_M),
+            )
+        except (KeyError, TypeError) as exc:
+            raise InvalidInputError(f"malformed problem description: {exc}") from None
+
+    def solve(self) -> Solution:
+        return solve(
+            self.start,
+            self.goal,
+            self.vehicle,
+            self.duration_s,
+            max_speed_m_s=self.max_speed_m_s,
+            max_thrust_n=self.max_thrust_n,
+            method=self.method,
+            long_haul_tol_m=self.long_haul_tol_m,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class Solution:
+    """What a solve found. ``status`` says what happened; ``trajectory`` is None if infeasible.
+
+    status: ``"ok"`` (optimal, or the fixed duration asked for, limits respected),
+    ``"limit_binding"`` (the optimum broke a limit: this is the shortest duration that
+    respects it), ``"infeasible"`` (no plan: see ``message``).
+    """
+
+    status: Status
+    problem: Problem
+    trajectory: Trajectory | None
+    duration_s: float
+    cost: float
+    method: Literal["exact", "long_haul"]
+    drag_kg_s: float
+    characteristic_q: float
+    boundary_defect_m: float = 0.0
+    boundary_defect_m_s: float = 0.0
+    message: str = ""
+    solve_time_s: float = 0.0
+    iterations: int = 0
+    extra: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status != "infeasible"
+
+    def __repr__(self) -> str:
+        return (
+            f"Solution(status={self.status!r}, duration_s={self.duration_s!r}, "
+            f"cost={self.cost!r}, method={self.method!r}, message={self.message!r})"
+            f"  # {self.problem!r}"
+        )
+
+    def summary(self) -> dict[str, Any]:
+        """A JSON-ready summary (the CLI's ``--json`` output)."""
+        out: dict[str, Any] = {
+            "status": self.status,
+            "message": self.message,
+            "duration_s": self.duration_s,
+            "cost": self.cost,
+            "method": self.method,
+            "drag_kg_s": self.drag_kg_s,
+            "characteristic_q": self.characteristic_q,
+            "boundary_defect_m": self.boundary_defect_m,
+            "boundary_defect_m_s": self.boundary_defect_m_s,
+            "solve_time_s": self.solve_time_s,
+        }
+        if self.trajectory is not None:
+            vmax, tv = self.trajectory.max_speed()
+            tmax, tt = self.trajectory.max_thrust()
+            amax, ta = self.trajectory.max_acceleration()
+            out.update(
+                max_speed_m_s=vmax,
+                t_max_speed_s=tv,
+                max_thrust_n=tmax,
+                t_max_thrust_s=tt,
+                max_acceleration_m_s2=amax,
+                t_max_acceleration_s=ta,
+            )
+        out.update(self.extra)
+        out["problem"] = self.problem.to_dict()
+        return out
+
+    def to_json(self) -> str:
+        """Summary and problem as JSON; ``Problem.from_dict(d["problem"]).solve()`` redoes it."""
+        return json.dumps(self.summary(), indent=2)
+
+
+# --------------------------------------------------------------------------------------------
+class _Case:
+    """One problem with its constants precomputed, shared by every candidate duration."""
+
+    __slots__ = ("ci", "dist", "dp", "dv", "g", "m", "p0", "pf", "v0", "veh", "vf")
+
+    def __init__(self, start: BoundaryState, goal: BoundaryState, veh: Vehicle) -> None:
+        self.veh = veh
+        self.p0, self.v0 = start.position_m, start.velocity_m_s
+        self.pf, self.vf = goal.position_m, goal.velocity_m_s
+        self.m = veh.mass_kg
+        self.ci = veh.time_weight
+        self.g = veh.gravity_m_s2
+        self.dp = tuple(b - a for a, b in zip(self.p0, self.pf, strict=True))
+        self.dv = tuple(b - a for a, b in zip(self.v0, self.vf, strict=True))
+        self.dist = math.sqrt(sum(x * x for x in self.dp))
+
+    def kd(self, tf: float) -> float:
+        return self.veh.drag_for(self.dist, tf)
+
+    def geff(self, kd: float) -> Vec3:
+        if kd == 0.0 or self.veh.wind_m_s == (0.0, 0.0, 0.0):
+            return self.g
+        return self.veh.effective_gravity(kd)
+
+    def boundary_cost(self, kd: float, ge: Vec3) -> float:
+        """Cost terms that do not depend on the path: -m g.(m dv + kd dp) + 1/2 m^2 |g|^2 per s."""
+        m = self.m
+        s = 0.0
+        for i in range(3):
+            s += ge[i] * (m * self.dv[i] + kd * self.dp[i])
+        return -m * s
+
+    def hover_rate(self, ge: Vec3) -> float:
+        return 0.5 * self.m * self.m * (ge[0] ** 2 + ge[1] ** 2 + ge[2] ** 2) + self.ci
+
+    # -- exact ----------------------------------------------------------------------------
+    def exact(self, tf: float) -> tuple[ExactAxes, float, float, Vec3]:
+        kd = self.kd(tf)
+        ax = exact_axes(self.p0, self.v0, self.pf, self.vf, self.m, kd, tf)
+        ge = self.geff(kd)
+        cost = ax.j_u + self.boundary_cost(kd, ge) + self.hover_rate(ge) * tf
+        return ax, cost, kd, ge
+
+    def exact_cost(self, tf: float) -> float:
+        return self.exact(tf)[1]
+
+    def exact_trajectory(self, tf: float, problem: Problem) -> tuple[Trajectory, float, float]:
+        ax, cost, kd, ge = self.exact(tf)
+        m, p0, v0 = self.m, self.p0, self.v0
+        alpha = ax.alpha
+        q = ax.q
+
+        def build() -> FloatArray:
+            lam1 = np.array(ax.lam1)
+            lam2 = np.array(ax.lam2)
+            p0a, v0a, gea = np.array(p0), np.array(v0), np.array(ge)
+            if q >= 1.0:
+                u0 = lam1 / kd
+                u1 = (lam2 - lam1 / alpha) / m
+                vc = u0 / kd
+                vy = u1 / (2.0 * kd)
+                e = math.exp(-q)
+                vz = v0a - vc - vy * e
+                c = np.zeros((4, 12))
+                c[0, 0:3] = p0a + vz / alpha - vy * e / alpha
+                c[1, 0:3] = vc
+                c[2, 0:3] = -vz / alpha
+                c[3, 0:3] = vy / alpha
+                c[0, 3:6] = vc
+                c[2, 3:6] = vz
+                c[3, 3:6] = vy
+                c[2, 6:9] = -alpha * vz
+                c[3, 6:9] = alpha * vy
+                c[0, 9:12] = u0 - m * gea
+                c[3, 9:12] = u1
+                return c
+            # Taylor expansion in s = t/tf of u' = alpha u - lam1/m, m v' = u - kd v, p' = v.
+            n = 4
+            term = 1.0
+            while n < 40:
+                term *= q / n
+                if term < _POLY_TRUNC:
+                    break
+                n += 1
+            n += 2
+            c = np.zeros((n, 12))
+            u = (tf * ax.f1q * lam1 + math.exp(-q) * lam2) / m
+            v = v0a.copy()
+            p = p0a.copy()
+            for k in range(n):
+                c[k, 0:3] = p
+                c[k, 3:6] = v
+                c[k, 6:9] = (u - kd * v) / m
+                c[k, 9:12] = u
+                p, v, u = (
+                    tf * v / (k + 1),
+                    (tf * u / m - q * v) / (k + 1),
+                    (q * u - (tf * lam1 / m if k == 0 else 0.0)) / (k + 1),
+                )
+            # acceleration is dv/dt = (1/tf) d/ds: rescale; thrust T = u - m g
+            c[:, 6:9] = 0.0
+            kk = np.arange(1, n, dtype=np.float64)[:, None]
+            c[:-1, 6:9] = kk * c[1:, 3:6] / tf
+            c[0, 9:12] -= m * gea
+            return c
+
+        traj = Trajectory(
+            basis="exp" if q >= 1.0 else "poly",
+            coef_builder=build,
+            alpha=alpha,
+            duration_s=tf,
+            drag_kg_s=kd,
+            cost=cost,
+            method="exact",
+            start=problem.start,
+            goal=problem.goal,
+            vehicle=problem.vehicle,
+        )
+        return traj, cost, kd
+
+    # -- long haul --------------------------------------------------------------------------
+    def long_haul(
+        self, tf: float
+    ) -> tuple[float, float, float, float, Vec3, FloatArray, FloatArray]:
+        """(cost, kd, defect_m, defect_m_s, g_eff, lf, K1) of Approximation 1 at ``tf``."""
+        kd = self.kd(tf)
+        m = self.m
+        if kd <= 0.0:
+            raise InvalidInputError("method='long_haul' needs drag: Vehicle.drag_kg_s is 0")
+        alpha = kd / m
+        q = alpha * tf
+        if q <= 2.0:
+            raise InvalidInputError(
+                f"method='long_haul' needs Q = kd*tf/m > 2 (the paper uses it from 3), got "
+                f"Q={q!r} at duration_s={tf!r}"
+            )
+        p0, v0, pf, vf = (np.array(x) for x in (self.p0, self.v0, self.pf, self.vf))
+        lf = ((pf - p0) + (vf - v0) / alpha - vf * tf) / (q - 2.0)
+        k1 = vf + alpha * lf
+        k2 = (vf - v0) / alpha + lf
+        ge = self.geff(kd)
+        gea = np.array(ge)
+        e = math.exp(-q)
+        # Boundary defects (closed form, all proportional to exp(-Q)):
+        # p(0)-p0 = -lf E, v(0)-v0 = -alpha lf E, p(tf)-pf = k2 E, v(tf)-vf = -alpha k2 E.
+        nlf, nk2 = float(np.linalg.norm(lf)), float(np.linalg.norm(k2))
+        defect_m = max(nlf, nk2) * e
+        defect_m_s = alpha * max(nlf, nk2) * e
+        # The paper's eq. (26), written for any gravity vector (paper: g = (0, 0, -g), z up).
+        # It is the integral of 1/2|T|^2 + C_I of the approximate thrust
+        # T = (kd k1 - m g) - 2 kd alpha lf exp(-alpha (tf - t)) with exp(-Q) terms dropped,
+        # so it differs from quadrature of the long-haul thrust by O(exp(-Q)).
+        cost = (
+            (self.hover_rate(ge) - m * kd * (gea @ vf) - kd * kd * (gea @ lf)) * tf
+            + 2.0 * m * kd * (gea @ lf)
+            + 0.5 * kd * kd * tf * (k1 @ k1)
+            + kd**3 / m * (lf @ lf)
+            - 2.0 * kd * kd * (lf @ k1)
+        )
+        return float(cost), kd, defect_m, defect_m_s, ge, lf, k1
+
+    def long_haul_cost(self, tf: float) -> float:
+        return self.long_haul(tf)[0]
+
+    def long_haul_trajectory(
+        self, tf: float, problem: Problem
+    ) -> tuple[Trajectory, float, float, float, float]:
+        cost, kd, dm, dms, ge, lf, k1 = self.long_haul(tf)
+        m = self.m
+        alpha = kd / m
+        p0, v0, vf = np.array(self.p0), np.array(self.v0), np.array(self.vf)
+        k2 = (vf - v0) / alpha + lf
+        gea = np.array(ge)
+
+        def build() -> FloatArray:
+            c = np.zeros((4, 12))
+            c[0, 0:3] = p0 - k2
+            c[1, 0:3] = k1
+            c[2, 0:3] = k2
+            c[3, 0:3] = -lf
+            c[0, 3:6] = k1
+            c[2, 3:6] = -alpha * k2
+            c[3, 3:6] = -alpha * lf
+            c[2, 6:9] = alpha * alpha * k2
+            c[3, 6:9] = -alpha * alpha * lf
+            c[0, 9:12] = kd * k1 - m * gea
+            c[3, 9:12] = -2.0 * kd * alpha * lf
+            return c
+
+        traj = Trajectory(
+            basis="exp",
+            coef_builder=build,
+            alpha=alpha,
+            duration_s=tf,
+            drag_kg_s=kd,
+            cost=cost,
+            method="long_haul",
+            start=problem.start,
+            goal=problem.goal,
+            vehicle=problem.vehicle,
+        )
+        return traj, cost, kd, dm, dms
+
+    def theorem3(self, kd: float) -> float | None:
+        """Theorem 3's optimal duration of the long-haul approximation at a fixed kd."""
+        m = self.m
+        alpha = kd / m
+        ge = self.geff(kd)
+        den = m * m * (ge[0] ** 2 + ge[1] ** 2 + ge[2] ** 2) + 2.0 * self.ci
+        if den <= 0.0:
+            return None
+        b2 = 0.0
+        for i in range(3):
+            b = self.dp[i] - (self.vf[i] + self.v0[i]) / alpha
+            b2 += b * b
+        return 2.0 / alpha + kd * math.sqrt(b2 / den)
+
+    def is_trivial(self) -> bool:
+        return self.dist == 0.0 and self.v0 == (0.0, 0.0, 0.0) and self.vf == (0.0, 0.0, 0.0)
+
+    # -- free time --------------------------------------------------------------------------
+    def drag_free_guess(self) -> float:
+        """Root of the kd = 0 optimality quartic c T^4 - 2m^2 S2 T^2 + 12 m^2 S1 T - 18 m^2 S0."""
+        m2 = self.m * self.m
+        c = self.hover_rate(self.g)
+        s0 = s1 = s2 = 0.0
+        for i in range(3):
+            d, a, b = self.dp[i], self.v0[i], self.vf[i]
+            s0 += d * d
+            s1 += d * (a + b)
+            s2 += a * a + a * b + b * b
+        t = max((18.0 * m2 * s0 / c) ** 0.25, math.sqrt(2.0 * m2 * s2 / c), 1e-6)
+        for _ in range(30):
+            f = c * t**4 - 2.0 * m2 * s2 * t * t + 12.0 * m2 * s1 * t - 18.0 * m2 * s0
+            df = 4.0 * c * t**3 - 4.0 * m2 * s2 * t + 12.0 * m2 * s1
+            if df <= 0.0:
+                break
+            step = f / df
+            t_new = t - step
+            if t_new <= 0.5 * t:
+                t_new = 0.5 * t
+            if abs(t_new - t) <= 1e-12 * t:
+                t = t_new
+                break
+            t = t_new
+        return float(t)
+
+    def free_time_exact_fixed_kd(self) -> tuple[float | None, int, str]:
+        """Root of dJ/dtf = H_u(tf) + hover_rate = 0 (kd fixed); (tf, evaluations, why-not)."""
+        kd = self.veh.drag_kg_s
+        c = self.hover_rate(self.geff(kd))
+        if c <= 0.0:
+            return (
+                None,
+                0,
+                (
+                    "no finite optimal duration: time_weight and gravity are both zero "
+                    "(every longer flight is cheaper); give duration_s"
+                ),
+            )
+        p0, v0, pf, vf, m = self.p0, self.v0, self.pf, self.vf, self.m
+        n = 0
+
+        def h(tf: float) -> float:
+            nonlocal n
+            n += 1
+            return exact_axes(p0, v0, pf, vf, m, kd, tf).hamiltonian_u + c
+
+        guess = self.drag_free_guess()
+        if kd > 0.0:
+            t3 = self.theorem3(kd)
+            if t3 is not None and t3 * kd / m > LONG_HAUL_MIN_Q:
+                guess = max(guess, t3)
+        lo = hi = guess
+        h_lo = h_hi = h(guess)
+        if h_lo < 0.0:
+            while h_hi < 0.0:
+                lo, h_lo = hi, h_hi
+                hi *= 2.0
+                if hi > guess * _MAX_STRETCH:
+                    return None, n, "no finite optimal duration found (cost keeps falling)"
+                h_hi = h(hi)
+        else:
+            while h_lo >= 0.0:
+                hi, h_hi = lo, h_lo
+                lo *= 0.5
+                if lo < guess / _MAX_STRETCH:
+                    return None, n, "the optimal duration is zero (start and goal coincide)"
+                h_lo = h(lo)
+        tf = brentq(h, lo, hi, xtol=_TF_RTOL * lo, rtol=4 * np.finfo(float).eps)
+        return float(tf), n, ""
+
+    def minimize_cost(self, cost_fn: Any, guess: float) -> tuple[float, int]:
+        """Bounded Brent minimisation of J(tf) around ``guess`` (used when kd depends on tf)."""
+        lo, hi = guess / 4.0, guess * 4.0
+        n = 0
+        for _ in range(40):
+            res = minimize_scalar(
+                cost_fn,
+                bounds=(lo, hi),
+                method="bounded",
+                options={"xatol": 1e-11 * guess, "maxiter": 500},
+            )
+            n += int(res.nfev)
+            x = float(res.x)
+            if x < lo + 1e-6 * (hi - lo):
+                lo, hi = lo / 8.0, lo * 1.5
+            elif x > hi - 1e-6 * (hi - lo):
+                lo, hi = hi / 1.5, hi * 8.0
+            else:
+                return x, n
+        return x, n
+
+
+def _opt_float(name: str, value: Any, *, positive: bool = True) -> float | None:
+    if value is None:
+        return None
+    x = finite_float("solve", name, value)
+    if positive and x <= 0.0:
+        raise InvalidInputError(f"solve.{name} must be > 0, got {x!r}")
+    return x
+
+
+def solve(
+    start: BoundaryState,
+    goal: BoundaryState,
+    vehicle: Vehicle,
+    duration_s: float | None = None,
+    *,
+    max_speed_m_s: float | None = None,
+    max_thrust_n: float | None = None,
+    method: Method = "auto",
+    long_haul_tol_m: float = LONG_HAUL_TOL_M,
+) -> Solution:
+    """The trajectory from ``start`` to ``goal`` that minimises J = integral(1/2|T|^2 + C_I) dt.
+
+    Args:
+        start, goal: boundary states in the caller's frame (the frame of ``vehicle.gravity_m_s2``).
+        vehicle: mass, drag, time weight C_I, gravity and wind.
+        duration_s: fixed final time [s]; ``None`` for the optimal free final time.
+        max_speed_m_s: peak-speed limit (Remark 3): if the optimum breaks it, the shortest
+            duration that respects it is returned with status ``"limit_binding"``.
+        max_thrust_n: thrust-magnitude limit, handled like the speed limit.
+        method: ``"exact"`` (Theorems 1-2), ``"long_haul"`` (Approximation 1, Theorem 3) or
+            ``"auto"``: long-haul where its boundary defect is below ``long_haul_tol_m``.
+
+    Bad input raises :class:`~mavtraj.errors.InvalidInputError`; an impossible request returns
+    a :class:`Solution` with status ``"infeasible"`` and a message.
+    """
+    t_start = time.perf_counter()
+    if not isinstance(start, BoundaryState):
+        raise InvalidInputError(f"solve.start must be a BoundaryState, got {start!r}")
+    if not isinstance(goal, BoundaryState):
+        raise InvalidInputError(f"solve.goal must be a BoundaryState, got {goal!r}")
+    if not isinstance(vehicle, Vehicle):
+        raise InvalidInputError(f"solve.vehicle must be a Vehicle, got {vehicle!r}")
+    tf_fixed = _opt_float("duration_s", duration_s)
+    vmax = _opt_float("max_speed_m_s", max_speed_m_s)
+    tmax = _opt_float("max_thrust_n", max_thrust_n)
+    tol = _opt_float("long_haul_tol_m", long_haul_tol_m)
+    if method not in ("auto", "exact", "long_haul"):
+        raise InvalidInputError(
+            f"solve.method must be 'auto', 'exact' or 'long_haul', got {method!r}"
+        )
+    problem = Problem(
+        start, goal, vehicle, tf_fixed, vmax, tmax, method, LONG_HAUL_TOL_M if tol is None else tol
+    )
+    case = _Case(start, goal, vehicle)
+
+    # The fast path: fixed duration, exact, no limits.
+    if (
+        tf_fixed is not None
+        and vmax is None
+        and tmax is None
+        and (
+            method == "exact"
+            or (
+                method == "auto"
+                and vehicle.drag_for(case.dist, tf_fixed) * tf_fixed < LONG_HAUL_MIN_Q * case.m
+            )
+        )
+    ):
+        traj, cost, kd = case.exact_trajectory(tf_fixed, problem)
+        return Solution(
+            "ok",
+            problem,
+            traj,
+            tf_fixed,
+            cost,
+            "exact",
+            kd,
+            kd * tf_fixed / case.m,
+            solve_time_s=time.perf_counter() - t_start,
+        )
+    return _solve_general(case, problem, t_start)
+
+
+def _infeasible(
+    problem: Problem,
+    msg: str,
+    t_start: float,
+    tf: float = math.nan,
+    method: Literal["exact", "long_haul"] = "exact",
+) -> Solution:
+    return Solution(
+        "infeasible",
+        problem,
+        None,
+        tf,
+        math.nan,
+        method,
+        math.nan,
+        math.nan,
+        message=msg,
+        solve_time_s=time.perf_counter() - t_start,
+    )
+
+
+def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
+    vmax, tmax = problem.max_speed_m_s, problem.max_thrust_n
+    for name, v in (("start", case.v0), ("goal", case.vf)):
+        speed = math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+        if vmax is not None and speed > vmax:
+            return _infeasible(
+                problem,
+                f"max_speed_m_s={vmax!r} is below the {name} speed "
+                f"{speed!r} m/s: no trajectory can respect it",
+                t_start,
+            )
+
+    # 1. Which method, and the unconstrained duration.
+    iterations = 0
+    if problem.duration_s is not None:
+        tf = problem.duration_s
+        method = _choose_method(case, problem, tf)
+    else:
+        if case.is_trivial():
+            return _infeasible(
+                problem,
+                "start and goal are the same hover state: there is "
+                "nothing to fly (the optimal duration is 0)",
+                t_start,
+            )
+        method, tf_opt, iterations, why = _free_time(case, problem)
+        if tf_opt is None:
+            return _infeasible(problem, why, t_start)
+        tf = tf_opt
+
+    def plan(t: float) -> tuple[Trajectory, float, float, float, float]:
+        if method == "exact":
+            tr, c, kd = case.exact_trajectory(t, problem)
+            return tr, c, kd, 0.0, 0.0
+        return case.long_haul_trajectory(t, problem)
+
+    traj, cost, kd, dm, dms = plan(tf)
+    status: Status = "ok"
+    message = ""
+    if vmax is not None or tmax is not None:
+
+        def excess(tr: Trajectory) -> float:
+            e = -math.inf
+            if vmax is not None:
+                e = max(e, tr.max_speed()[0] / vmax - 1.0)
+            if tmax is not None:
+                e = max(e, tr.max_thrust()[0] / tmax - 1.0)
+            return e
+
+        if excess(traj) > 0.0:
+            if problem.duration_s is not None:
+                return _infeasible(
+                    problem,
+                    f"the fixed duration_s={tf!r} breaks the limit "
+                    f"({_limit_text(traj, vmax, tmax)}); leave duration_s free to stretch it",
+                    t_start,
+                    tf,
+                    method,
+                )
+            lo, hi = tf, tf
+            while True:
+                hi *= 2.0
+                if hi > tf * _MAX_STRETCH:
+                    return _infeasible(
+                        problem,
+                        f"no duration up to {hi!r} s respects the limits "
+                        f"({_limit_text(traj, vmax, tmax)})",
+                        t_start,
+                        tf,
+                        method,
+                    )
+                e_hi = excess(plan(hi)[0])
+                iterations += 1
+                if e_hi <= 0.0:
+                    break
+                lo = hi
+
+            def g(t: float) -> float:
+                nonlocal iterations
+                iterations += 1
+                return excess(plan(t)[0])
+
+            # Bisect to the boundary, keeping the feasible side.
+            tf_b = brentq(g, lo, hi, xtol=_TF_RTOL * lo, rtol=4 * np.finfo(float).eps)
+            traj, cost, kd, dm, dms = plan(tf_b)
+            if excess(traj) > 1e-12:
+                tf_b = tf_b * (1.0 + 4.0 * _TF_RTOL)
+                traj, cost, kd, dm, dms = plan(tf_b)
+            tf = tf_b
+            status = "limit_binding"
+            message = f"the optimal duration breaks the limit; stretched to {tf!r} s"
+    return Solution(
+        status,
+        problem,
+        traj,
+        tf,
+        cost,
+        method,
+        kd,
+        kd * tf / case.m,
+        dm,
+        dms,
+        message=message,
+        solve_time_s=time.perf_counter() - t_start,
+        iterations=iterations,
+    )
+
+
+def _limit_text(tr: Trajectory, vmax: float | None, tmax: float | None) -> str:
+    parts = []
+    if vmax is not None:
+        parts.append(f"peak speed {tr.max_speed()[0]:.6g} m/s vs max_speed_m_s={vmax!r}")
+    if tmax is not None:
+        parts.append(f"peak thrust {tr.max_thrust()[0]:.6g} N vs max_thrust_n={tmax!r}")
+    return "; ".join(parts)
+
+
+def _long_haul_ok(case: _Case, problem: Problem, tf: float) -> bool:
+    kd = case.kd(tf)
+    if kd <= 0.0 or kd * tf / case.m < LONG_HAUL_MIN_Q:
+        return False
+    _, _, dm, dms, *_ = case.long_haul(tf)
+    return dm <= problem.long_haul_tol_m and dms <= problem.long_haul_tol_m
+
+
+def _choose_method(case: _Case, problem: Problem, tf: float) -> Literal["exact", "long_haul"]:
+    if problem.method == "exact":
+        return "exact"
+    if problem.method == "long_haul":
+        case.long_haul(tf)  # raises a clear error where it does not apply
+        return "long_haul"
+    return "long_haul" if _long_haul_ok(case, problem, tf) else "exact"
+
+
+def _free_time(
+    case: _Case, problem: Problem
+) -> tuple[Literal["exact", "long_haul"], float | None, int, str]:
+    veh = case.veh
+    want = problem.method
+    if veh.aero is None:
+        kd = veh.drag_kg_s
+        if want != "exact" and kd > 0.0:
+            t3 = case.theorem3(kd)
+            if want == "long_haul":
+                if t3 is None:
+                    return "long_haul", None, 0, "no finite optimal duration (no gravity, C_I=0)"
+                case.long_haul(t3)  # raises if Q <= 2 there
+                return "long_haul", t3, 1, ""
+            if t3 is not None and _long_haul_ok(case, problem, t3):
+                return "long_haul", t3, 1, ""
+        tf, n, why = case.free_time_exact_fixed_kd()
+        return "exact", tf, n, why
+    # The paper's rule: kd = k dist / tf, so Q = CV for every tf; minimise J(tf) directly.
+    cv = veh.aero.characteristic_value(case.m, case.dist)
+    if case.dist == 0.0:
+        return "exact", None, 0, "the paper's drag rule needs a non-zero distance (v_avg = dist/tf)"
+    guess_case = _Case(
+        problem.start,
+        problem.goal,
+        Vehicle(veh.mass_kg, 0.0, veh.time_weight, veh.gravity_m_s2, veh.wind_m_s),
+    )
+    guess = guess_case.drag_free_guess()
+    use_lh = want == "long_haul" or (want == "auto" and cv >= LONG_HAUL_MIN_Q)
+    if use_lh:
+        kd_g = veh.aero.drag_kg_s(case.dist, guess)
+        t3 = case.theorem3(kd_g)
+        if t3 is not None:
+            # fixed point of tf = theorem3(kd(tf)) as the starting guess
+            for _ in range(50):
+                t_new = case.theorem3(veh.aero.drag_kg_s(case.dist, t3))
+                if t_new is None or abs(t_new - t3) <= 1e-12 * t3:
+                    break
+                t3 = t_new
+            guess = t3
+        tf, n = case.minimize_cost(case.long_haul_cost, guess)
+        if want == "long_haul" or _long_haul_ok(case, problem, tf):
+            return "long_haul", tf, n, ""
+    tf, n = case.minimize_cost(case.exact_cost, guess)
+    return "exact", tf, n, ""

@@ -1,0 +1,253 @@
+"""Trajectories: closed-form, vectorised sampling of position, velocity, acceleration, thrust.
+
+A trajectory is stored as one coefficient matrix ``C`` (K x 12: position, velocity,
+acceleration and thrust, three axes each) on a basis chosen for accuracy:
+
+- ``"exp"``: ``[1, t, exp(-alpha t), exp(-alpha (tf - t))]``, used for Q = alpha tf >= 1 and for
+  the long-haul approximation; only decaying exponentials, so no overflow at any Q.
+- ``"poly"``: ``[1, s, s^2, ...]`` with ``s = t / tf``, the Taylor expansion of the exact
+  solution, used for Q < 1 (down to exactly 0, where it is the classic cubic). The exponential
+  basis would cancel catastrophically there (the paper's formulas lose ~eps/Q^3).
+
+Sampling is one small matrix product, so 1000 samples cost a few microseconds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import brentq
+
+from mavtraj.errors import InvalidInputError
+
+if TYPE_CHECKING:
+    from mavtraj.solver._types import BoundaryState, Vehicle
+
+__all__ = ["Trajectory", "TrajectorySample"]
+
+FloatArray = NDArray[np.float64]
+Basis = Literal["exp", "poly"]
+
+_P, _V, _A, _T = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
+_PEAK_GRID = 64
+
+
+@dataclass(frozen=True, slots=True)
+class TrajectorySample:
+    """Samples at times ``t`` (N,): each field is an (N, 3) array in the trajectory's frame.
+
+    position [m], velocity [m/s], acceleration = dv/dt [m/s^2], thrust T [N].
+    """
+
+    t: FloatArray
+    position: FloatArray
+    velocity: FloatArray
+    acceleration: FloatArray
+    thrust: FloatArray
+
+
+class Trajectory:
+    """An optimal (or long-haul approximate) trajectory over ``[0, duration_s]``.
+
+    Build it with :func:`mavtraj.solver.solve`. Times passed to :meth:`sample` are seconds
+    since the start; times outside ``[0, duration_s]`` are clamped to the ends.
+    """
+
+    __slots__ = (
+        "_alpha",
+        "_basis",
+        "_coef",
+        "_coef_builder",
+        "_dcoef",
+        "cost",
+        "drag_kg_s",
+        "duration_s",
+        "goal",
+        "method",
+        "start",
+        "vehicle",
+    )
+
+    def __init__(
+        self,
+        *,
+        basis: Basis,
+        coef_builder: Callable[[], FloatArray],
+        alpha: float,
+        duration_s: float,
+        drag_kg_s: float,
+        cost: float,
+        method: str,
+        start: BoundaryState,
+        goal: BoundaryState,
+        vehicle: Vehicle,
+    ) -> None:
+        self._basis = basis
+        self._coef_builder = coef_builder  # callable -> (K, 12) array; built on first use
+        self._coef: FloatArray | None = None
+        self._dcoef: FloatArray | None = None
+        self._alpha = alpha
+        self.duration_s = duration_s
+        self.drag_kg_s = drag_kg_s
+        self.cost = cost
+        self.method = method
+        self.start = start
+        self.goal = goal
+        self.vehicle = vehicle
+
+    def __repr__(self) -> str:
+        return (
+            f"<Trajectory {self.method} duration_s={self.duration_s!r} cost={self.cost!r} "
+            f"drag_kg_s={self.drag_kg_s!r}>"
+        )
+
+    # -- coefficients ---------------------------------------------------------------------
+    @property
+    def coefficients(self) -> FloatArray:
+        if self._coef is None:
+            coef = self._coef_builder()
+            self._coef = coef
+            return coef
+        return self._coef
+
+    @property
+    def _derivative_coefficients(self) -> FloatArray:
+        if self._dcoef is None:
+            c = self.coefficients
+            d = np.zeros_like(c)
+            if self._basis == "exp":
+                a = self._alpha
+                d[0] = c[1]
+                d[2] = -a * c[2]
+                d[3] = a * c[3]
+            else:
+                k = np.arange(1, c.shape[0], dtype=np.float64)[:, None]
+                d[:-1] = k * c[1:] / self.duration_s if self.duration_s > 0 else 0.0
+            self._dcoef = d
+        return self._dcoef
+
+    def _basis_matrix(self, t: FloatArray) -> FloatArray:
+        tf = self.duration_s
+        if self._basis == "exp":
+            a = self._alpha
+            b = np.empty((t.shape[0], 4))
+            b[:, 0] = 1.0
+            b[:, 1] = t
+            np.exp(-a * t, out=b[:, 2])
+            np.exp(-a * (tf - t), out=b[:, 3])
+            return b
+        k = self.coefficients.shape[0]
+        s = t / tf if tf > 0 else np.zeros_like(t)
+        b = np.empty((t.shape[0], k))
+        b[:, 0] = 1.0
+        if k > 1:
+            b[:, 1] = s
+            for j in range(2, k):
+                np.multiply(b[:, j - 1], s, out=b[:, j])
+        return b
+
+    def _times(self, t: ArrayLike) -> FloatArray:
+        arr = np.asarray(t, dtype=np.float64)
+        if arr.ndim == 0:
+            arr = arr.reshape(1)
+        if arr.ndim != 1:
+            raise InvalidInputError(f"sample times must be a 1-D array, got shape {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            bad = arr[~np.isfinite(arr)][0]
+            raise InvalidInputError(f"sample times must be finite, got {bad!r}")
+        return np.clip(arr, 0.0, self.duration_s)
+
+    def _eval(self, t: FloatArray, coef: FloatArray) -> FloatArray:
+        return self._basis_matrix(t) @ coef
+
+    # -- public sampling ------------------------------------------------------------------
+    def sample(self, t: ArrayLike) -> TrajectorySample:
+        """Position, velocity, acceleration and thrust at times ``t`` [s] (clamped)."""
+        tt = self._times(t)
+        out = self._eval(tt, self.coefficients)
+        return TrajectorySample(tt, out[:, _P], out[:, _V], out[:, _A], out[:, _T])
+
+    def state_at(self, t: float) -> tuple[FloatArray, FloatArray]:
+        """(position, velocity) at one time, as (3,) arrays."""
+        s = self.sample(np.array([t]))
+        return s.position[0], s.velocity[0]
+
+    # -- peaks ----------------------------------------------------------------------------
+    def _peak(self, cols: slice, extra: FloatArray | None = None) -> tuple[float, float]:
+        """Max over [0, tf] of |X(t)| for the columns ``cols``; returns (value, time).
+
+        Interior candidates: roots of d|X|^2/dt = 2 X . X' found by bracketing on a grid and
+        polishing with Brent's method, plus any ``extra`` candidate times (e.g. the roots of
+        Theorem 4's quartic).
+        """
+        tf = self.duration_s
+        if tf <= 0.0:
+            x0 = self.sample(np.array([0.0]))
+            return float(np.linalg.norm(self._eval(x0.t, self.coefficients)[0, cols])), 0.0
+        c = self.coefficients[:, cols]
+        dc = self._derivative_coefficients[:, cols]
+
+        def f(tt: float) -> float:
+            b = self._basis_matrix(np.array([tt]))
+            return float(((b @ c) * (b @ dc)).sum())
+
+        grid = np.linspace(0.0, tf, _PEAK_GRID + 1)
+        b = self._basis_matrix(grid)
+        x = b @ c
+        fx = np.einsum("ij,ij->i", x, b @ dc)
+        cand = [0.0, tf]
+        idx = np.nonzero((fx[:-1] > 0.0) & (fx[1:] <= 0.0))[0]
+        for i in idx:
+            lo, hi = float(grid[i]), float(grid[i + 1])
+            if fx[i + 1] == 0.0:
+                cand.append(hi)
+            else:
+                cand.append(brentq(f, lo, hi, xtol=1e-14 * max(tf, 1.0), rtol=8.9e-16))
+        if extra is not None:
+            cand.extend(float(v) for v in extra if 0.0 < v < tf)
+        tc = np.array(cand)
+        vals = np.linalg.norm(self._basis_matrix(tc) @ c, axis=1)
+        k = int(np.argmax(vals))
+        return float(vals[k]), float(tc[k])
+
+    def _quartic_candidates(self) -> FloatArray | None:
+        """Theorem 4: interior stationary points of |v|^2 from a quartic in y = exp(-alpha(tf-t)).
+
+        With v = Vc + Vz z + Vy y and y z = E = exp(-Q), d|v|^2/dt = 0 becomes
+        |Vy|^2 y^4 + (Vc.Vy) y^3 - (Vc.Vz) E y - |Vz|^2 E^2 = 0 on y in [E, 1].
+        Only meaningful on the exponential basis and while E^2 does not underflow.
+        """
+        if self._basis != "exp":
+            return None
+        a, tf = self._alpha, self.duration_s
+        q = a * tf
+        if q > 300.0:
+            return None  # E^2 underflows relative to the other coefficients
+        c = self.coefficients[:, _V]
+        vc, vz, vy = c[0], c[2], c[3]
+        e = math.exp(-q)
+        poly = np.array([vy @ vy, vc @ vy, 0.0, -(vc @ vz) * e, -(vz @ vz) * e * e])
+        if not np.all(np.isfinite(poly)) or poly[0] == 0.0:
+            return None
+        roots = np.roots(poly)
+        real = roots[np.abs(roots.imag) <= 1e-9 * np.maximum(1.0, np.abs(roots.real))].real
+        real = real[(real > e) & (real < 1.0)]
+        out: FloatArray = tf + np.log(real) / a
+        return out
+
+    def max_speed(self) -> tuple[float, float]:
+        """Peak speed [m/s] on [0, duration] and when [s] (Theorem 4, with a robust fallback)."""
+        return self._peak(_V, self._quartic_candidates())
+
+    def max_thrust(self) -> tuple[float, float]:
+        """Peak thrust magnitude [N] on [0, duration] and when [s]."""
+        return self._peak(_T)
+
+    def max_acceleration(self) -> tuple[float, float]:
+        """Peak |dv/dt| [m/s^2] on [0, duration] and when [s]."""
+        return self._peak(_A)
