@@ -16,6 +16,8 @@ GUIDED. A pilot's mode change is respected: the stream stops at once and nothing
 
 from __future__ import annotations
 
+import importlib
+import inspect
 import logging
 import math
 import tomllib
@@ -176,11 +178,17 @@ def load_vehicle_ned_or_enu(path: str | None, frame: str) -> Any:
             gravity_m_s2=(0.0, 0.0, g_sign * DEFAULT_GRAVITY_M_S2),
         )
     try:
-        from mavtraj.config import load_vehicle  # type: ignore[import-not-found, unused-ignore]
+        config: Any = importlib.import_module("mavtraj.config")
     except ImportError:
-        load_vehicle = None
-    if load_vehicle is not None:
-        return load_vehicle(path, frame=frame)
+        config = None
+    loader = getattr(config, "load_vehicle", None)
+    if loader is not None:
+        # The contract is load_vehicle(path, frame) -> Vehicle; an earlier shape returned a
+        # frame-free profile with .vehicle(frame). Accept both.
+        if "frame" in inspect.signature(loader).parameters:
+            return loader(path, frame=frame)
+        profile = loader(path)
+        return profile.vehicle(frame) if hasattr(profile, "vehicle") else profile
     try:
         with open(path, "rb") as f:
             table = tomllib.load(f)["vehicle"]
