@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mavtraj.errors import InvalidInputError
-from mavtraj.solver._kernel import _C11_LONG, _C12_LONG, G_SERIES_MAX_X
+from mavtraj.solver._kernel import C11, C12, G_SERIES_MAX_X
 from mavtraj.solver._trajectory import FloatArray
 from mavtraj.solver._types import BoundaryState, Vehicle
 
@@ -41,11 +41,11 @@ def _gram_v(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArr
     if np.any(small):
         xs = x[small]
         s11 = np.zeros_like(xs)
-        for c in reversed(_C11_LONG):
+        for c in reversed(C11):
             s11 *= xs
             s11 += c
         s12 = np.zeros_like(xs)
-        for c in reversed(_C12_LONG):
+        for c in reversed(C12):
             s12 *= xs
             s12 += c
         g11[small] = s11

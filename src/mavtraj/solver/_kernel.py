@@ -16,10 +16,11 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["G_SERIES_MAX_X", "ExactAxes", "exact_axes", "gram"]
+__all__ = ["C11", "C12", "G_SERIES_MAX_X", "ExactAxes", "exact_axes", "gram"]
 
-# Below this x the series are used for g11 and g12; above, the direct formulas lose less
-# than ~1e-15 relative (checked against 50-digit arithmetic).
+# Below this x the series are used for g11 and g12: the direct formulas lose about
+# 5e-16 / x^2 relative in g11 (1e-12 at x = 0.02), so they are used only from 0.5 on, where
+# both are good to ~2e-16 (checked against 40-digit arithmetic over x in [1e-9, 60]).
 G_SERIES_MAX_X = 0.5
 
 
@@ -31,13 +32,31 @@ def _series_coefficients(n: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
     return c11, c12
 
 
-# Horner order by the size of x: the first dropped term is below 1e-17 relative.
-_C11_LONG, _C12_LONG = _series_coefficients(17)
-_C11_SHORT, _C12_SHORT = _series_coefficients(9)
-_C11_LONG_R = tuple(reversed(_C11_LONG))
-_C12_LONG_R = tuple(reversed(_C12_LONG))
-_C11_SHORT_R = tuple(reversed(_C11_SHORT))
-_C12_SHORT_R = tuple(reversed(_C12_SHORT))
+# Below G_SERIES_MAX_X the first dropped term is below 1e-17 relative with 17 terms.
+SERIES_TERMS = 17
+C11, C12 = _series_coefficients(SERIES_TERMS)
+
+
+def _horner_source(coefs: tuple[float, ...]) -> str:
+    expr = repr(coefs[-1])
+    for c in reversed(coefs[:-1]):
+        expr = f"{c!r} + x * ({expr})"
+    return expr
+
+
+# The series as straight-line code with literal coefficients: a single solve evaluates them
+# once, and an unrolled expression is about twice as fast as a loop in CPython. Fewer terms
+# are needed for smaller x (the first dropped term stays below 1e-17 relative).
+_SERIES_SRC = f"""
+def series_short(x):
+    return ({_horner_source(C11[:11])}), ({_horner_source(C12[:11])})
+def series_long(x):
+    return ({_horner_source(C11)}), ({_horner_source(C12)})
+"""
+_ns: dict[str, object] = {}
+exec(compile(_SERIES_SRC, "<mavtraj.solver._kernel series>", "exec"), _ns)
+_series_short = _ns["series_short"]
+_series_long = _ns["series_long"]
 
 
 def f1(x: float) -> float:
@@ -57,17 +76,10 @@ def gram(x: float) -> tuple[float, float, float, float, float]:
     e = 1.0 + em
     f1x = -em / x
     f2x = -em * (2.0 + em) / (2.0 * x)  # f1(2x) = -expm1(-2x)/(2x), expm1(-2x) = em (2 + em)
-    if x < G_SERIES_MAX_X:
-        if x < 0.05:
-            c11, c12 = _C11_SHORT_R, _C12_SHORT_R
-        else:
-            c11, c12 = _C11_LONG_R, _C12_LONG_R
-        g11 = 0.0
-        for c in c11:
-            g11 = g11 * x + c
-        g12 = 0.0
-        for c in c12:
-            g12 = g12 * x + c
+    if x < 0.1:
+        g11, g12 = _series_short(x)  # type: ignore[operator]
+    elif x < G_SERIES_MAX_X:
+        g11, g12 = _series_long(x)  # type: ignore[operator]
     else:
         g11 = (1.0 - 2.0 * f1x + f2x) / (x * x)
         g12 = (f1x - f2x) / x
@@ -117,19 +129,21 @@ def exact_axes(
     m2 = mass_kg * mass_kg
     inv = m2 / (a11 * a22 - a12 * a12)
     tf1 = tf * f1q
-    j2 = 0.0
-    h = 0.0
-    lam1 = [0.0, 0.0, 0.0]
-    lam2 = [0.0, 0.0, 0.0]
-    for i in range(3):
-        d1 = pf[i] - p0[i] - v0[i] * tf1
-        d2 = vf[i] - v0[i] * e
-        l1 = (a22 * d1 - a12 * d2) * inv
-        l2 = (a11 * d2 - a12 * d1) * inv
-        lam1[i] = l1
-        lam2[i] = l2
-        j2 += d1 * l1 + d2 * l2
-        h -= 0.5 * l2 * l2 / m2 + vf[i] * (l1 - alpha * l2)
-    return ExactAxes(
-        alpha, q, f1q, (lam1[0], lam1[1], lam1[2]), (lam2[0], lam2[1], lam2[2]), 0.5 * j2, h
+    # The three axes, unrolled (this is the hot path of a single solve).
+    d1x = pf[0] - p0[0] - v0[0] * tf1
+    d1y = pf[1] - p0[1] - v0[1] * tf1
+    d1z = pf[2] - p0[2] - v0[2] * tf1
+    d2x = vf[0] - v0[0] * e
+    d2y = vf[1] - v0[1] * e
+    d2z = vf[2] - v0[2] * e
+    l1x = (a22 * d1x - a12 * d2x) * inv
+    l1y = (a22 * d1y - a12 * d2y) * inv
+    l1z = (a22 * d1z - a12 * d2z) * inv
+    l2x = (a11 * d2x - a12 * d1x) * inv
+    l2y = (a11 * d2y - a12 * d1y) * inv
+    l2z = (a11 * d2z - a12 * d1z) * inv
+    j_u = 0.5 * (d1x * l1x + d1y * l1y + d1z * l1z + d2x * l2x + d2y * l2y + d2z * l2z)
+    h = -0.5 * (l2x * l2x + l2y * l2y + l2z * l2z) / m2 - (
+        vf[0] * (l1x - alpha * l2x) + vf[1] * (l1y - alpha * l2y) + vf[2] * (l1z - alpha * l2z)
     )
+    return ExactAxes(alpha, q, f1q, (l1x, l1y, l1z), (l2x, l2y, l2z), j_u, h)

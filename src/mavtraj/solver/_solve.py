@@ -129,29 +129,80 @@ class Problem:
         )
 
 
-@dataclass(frozen=True, slots=True)
 class Solution:
     """What a solve found. ``status`` says what happened; ``trajectory`` is None if infeasible.
 
     status: ``"ok"`` (optimal, or the fixed duration asked for, limits respected),
     ``"limit_binding"`` (the optimum broke a limit: this is the shortest duration that
     respects it), ``"infeasible"`` (no plan: see ``message``).
+
+    Attributes: duration_s [s]; cost J (including C_I * duration); method ("exact" or
+    "long_haul"); drag_kg_s (the kd used); characteristic_q (Q = kd tf / m);
+    boundary_defect_m / boundary_defect_m_s (the long-haul approximation's closed-form
+    boundary error; 0 for exact); solve_time_s; iterations (cost or root evaluations).
     """
 
-    status: Status
-    problem: Problem
-    trajectory: Trajectory | None
-    duration_s: float
-    cost: float
-    method: Literal["exact", "long_haul"]
-    drag_kg_s: float
-    characteristic_q: float
-    boundary_defect_m: float = 0.0
-    boundary_defect_m_s: float = 0.0
-    message: str = ""
-    solve_time_s: float = 0.0
-    iterations: int = 0
-    extra: dict[str, float] = field(default_factory=dict)
+    __slots__ = (
+        "_args",
+        "_problem",
+        "boundary_defect_m",
+        "boundary_defect_m_s",
+        "characteristic_q",
+        "cost",
+        "drag_kg_s",
+        "duration_s",
+        "extra",
+        "iterations",
+        "message",
+        "method",
+        "solve_time_s",
+        "status",
+        "trajectory",
+    )
+
+    def __init__(
+        self,
+        status: Status,
+        problem: Problem | tuple[Any, ...],
+        trajectory: Trajectory | None,
+        duration_s: float,
+        cost: float,
+        method: Literal["exact", "long_haul"],
+        drag_kg_s: float,
+        characteristic_q: float,
+        boundary_defect_m: float = 0.0,
+        boundary_defect_m_s: float = 0.0,
+        message: str = "",
+        solve_time_s: float = 0.0,
+        iterations: int = 0,
+        extra: dict[str, float] | None = None,
+    ) -> None:
+        self.status = status
+        # The problem is built on first access: a single solve is cheaper without it.
+        if isinstance(problem, Problem):
+            self._problem: Problem | None = problem
+            self._args: tuple[Any, ...] = ()
+        else:
+            self._problem = None
+            self._args = problem
+        self.trajectory = trajectory
+        self.duration_s = duration_s
+        self.cost = cost
+        self.method = method
+        self.drag_kg_s = drag_kg_s
+        self.characteristic_q = characteristic_q
+        self.boundary_defect_m = boundary_defect_m
+        self.boundary_defect_m_s = boundary_defect_m_s
+        self.message = message
+        self.solve_time_s = solve_time_s
+        self.iterations = iterations
+        self.extra = {} if extra is None else extra
+
+    @property
+    def problem(self) -> Problem:
+        if self._problem is None:
+            self._problem = Problem(*self._args)
+        return self._problem
 
     @property
     def ok(self) -> bool:
@@ -200,6 +251,74 @@ class Solution:
 
 
 # --------------------------------------------------------------------------------------------
+class _ExactBuilder:
+    """Builds the exact trajectory's coefficient matrix on first use (see _trajectory)."""
+
+    __slots__ = ("ax", "g", "kd", "m", "p0", "tf", "v0")
+
+    def __init__(
+        self, ax: ExactAxes, p0: Vec3, v0: Vec3, m: float, kd: float, tf: float, g: Vec3
+    ) -> None:
+        self.ax, self.p0, self.v0, self.m, self.kd, self.tf, self.g = ax, p0, v0, m, kd, tf, g
+
+    def __call__(self) -> FloatArray:
+        ax, m, kd, tf = self.ax, self.m, self.kd, self.tf
+        alpha, q = ax.alpha, ax.q
+        lam1 = np.array(ax.lam1)
+        lam2 = np.array(ax.lam2)
+        p0a, v0a, gea = np.array(self.p0), np.array(self.v0), np.array(self.g)
+        if q >= 1.0:
+            # Exponential basis [1, t, exp(-alpha t), exp(-alpha (tf - t))]:
+            # u = U0 + U1 y, v = Vc + Vz z + Vy y, p = integral of v, T = u - m g.
+            u0 = lam1 / kd
+            u1 = (lam2 - lam1 / alpha) / m
+            vc = u0 / kd
+            vy = u1 / (2.0 * kd)
+            e = math.exp(-q)
+            vz = v0a - vc - vy * e
+            c = np.zeros((4, 12))
+            c[0, 0:3] = p0a + vz / alpha - vy * e / alpha
+            c[1, 0:3] = vc
+            c[2, 0:3] = -vz / alpha
+            c[3, 0:3] = vy / alpha
+            c[0, 3:6] = vc
+            c[2, 3:6] = vz
+            c[3, 3:6] = vy
+            c[2, 6:9] = -alpha * vz
+            c[3, 6:9] = alpha * vy
+            c[0, 9:12] = u0 - m * gea
+            c[3, 9:12] = u1
+            return c
+        # Taylor expansion in s = t/tf of u' = alpha u - lam1/m, m v' = u - kd v, p' = v.
+        n = 4
+        term = 1.0
+        while n < 40:
+            term *= q / n
+            if term < _POLY_TRUNC:
+                break
+            n += 1
+        n += 2
+        c = np.zeros((n, 12))
+        u = (tf * ax.f1q * lam1 + math.exp(-q) * lam2) / m
+        v = v0a.copy()
+        p = p0a.copy()
+        kick = tf * lam1 / m
+        for k in range(n):
+            c[k, 0:3] = p
+            c[k, 3:6] = v
+            c[k, 9:12] = u
+            p, v, u = (
+                tf * v / (k + 1),
+                (tf * u / m - q * v) / (k + 1),
+                (q * u - (kick if k == 0 else 0.0)) / (k + 1),
+            )
+        # acceleration dv/dt = (1/tf) dV/ds; thrust T = u - m g
+        kk = np.arange(1, n, dtype=np.float64)[:, None]
+        c[:-1, 6:9] = kk * c[1:, 3:6] / tf
+        c[0, 9:12] -= m * gea
+        return c
+
+
 class _Case:
     """One problem with its constants precomputed, shared by every candidate duration."""
 
@@ -248,75 +367,17 @@ class _Case:
 
     def exact_trajectory(self, tf: float, problem: Problem) -> tuple[Trajectory, float, float]:
         ax, cost, kd, ge = self.exact(tf)
-        m, p0, v0 = self.m, self.p0, self.v0
-        alpha = ax.alpha
-        q = ax.q
-
-        def build() -> FloatArray:
-            lam1 = np.array(ax.lam1)
-            lam2 = np.array(ax.lam2)
-            p0a, v0a, gea = np.array(p0), np.array(v0), np.array(ge)
-            if q >= 1.0:
-                u0 = lam1 / kd
-                u1 = (lam2 - lam1 / alpha) / m
-                vc = u0 / kd
-                vy = u1 / (2.0 * kd)
-                e = math.exp(-q)
-                vz = v0a - vc - vy * e
-                c = np.zeros((4, 12))
-                c[0, 0:3] = p0a + vz / alpha - vy * e / alpha
-                c[1, 0:3] = vc
-                c[2, 0:3] = -vz / alpha
-                c[3, 0:3] = vy / alpha
-                c[0, 3:6] = vc
-                c[2, 3:6] = vz
-                c[3, 3:6] = vy
-                c[2, 6:9] = -alpha * vz
-                c[3, 6:9] = alpha * vy
-                c[0, 9:12] = u0 - m * gea
-                c[3, 9:12] = u1
-                return c
-            # Taylor expansion in s = t/tf of u' = alpha u - lam1/m, m v' = u - kd v, p' = v.
-            n = 4
-            term = 1.0
-            while n < 40:
-                term *= q / n
-                if term < _POLY_TRUNC:
-                    break
-                n += 1
-            n += 2
-            c = np.zeros((n, 12))
-            u = (tf * ax.f1q * lam1 + math.exp(-q) * lam2) / m
-            v = v0a.copy()
-            p = p0a.copy()
-            for k in range(n):
-                c[k, 0:3] = p
-                c[k, 3:6] = v
-                c[k, 6:9] = (u - kd * v) / m
-                c[k, 9:12] = u
-                p, v, u = (
-                    tf * v / (k + 1),
-                    (tf * u / m - q * v) / (k + 1),
-                    (q * u - (tf * lam1 / m if k == 0 else 0.0)) / (k + 1),
-                )
-            # acceleration is dv/dt = (1/tf) d/ds: rescale; thrust T = u - m g
-            c[:, 6:9] = 0.0
-            kk = np.arange(1, n, dtype=np.float64)[:, None]
-            c[:-1, 6:9] = kk * c[1:, 3:6] / tf
-            c[0, 9:12] -= m * gea
-            return c
-
         traj = Trajectory(
-            basis="exp" if q >= 1.0 else "poly",
-            coef_builder=build,
-            alpha=alpha,
-            duration_s=tf,
-            drag_kg_s=kd,
-            cost=cost,
-            method="exact",
-            start=problem.start,
-            goal=problem.goal,
-            vehicle=problem.vehicle,
+            "exp" if ax.q >= 1.0 else "poly",
+            _ExactBuilder(ax, self.p0, self.v0, self.m, kd, tf, ge),
+            ax.alpha,
+            tf,
+            kd,
+            cost,
+            "exact",
+            problem.start,
+            problem.goal,
+            problem.vehicle,
         )
         return traj, cost, kd
 
@@ -390,16 +451,16 @@ class _Case:
             return c
 
         traj = Trajectory(
-            basis="exp",
-            coef_builder=build,
-            alpha=alpha,
-            duration_s=tf,
-            drag_kg_s=kd,
-            cost=cost,
-            method="long_haul",
-            start=problem.start,
-            goal=problem.goal,
-            vehicle=problem.vehicle,
+            "exp",
+            build,
+            alpha,
+            tf,
+            kd,
+            cost,
+            "long_haul",
+            problem.start,
+            problem.goal,
+            problem.vehicle,
         )
         return traj, cost, kd, dm, dms
 
@@ -473,24 +534,10 @@ class _Case:
             t3 = self.theorem3(kd)
             if t3 is not None and t3 * kd / m > LONG_HAUL_MIN_Q:
                 guess = max(guess, t3)
-        lo = hi = guess
-        h_lo = h_hi = h(guess)
-        if h_lo < 0.0:
-            while h_hi < 0.0:
-                lo, h_lo = hi, h_hi
-                hi *= 2.0
-                if hi > guess * _MAX_STRETCH:
-                    return None, n, "no finite optimal duration found (cost keeps falling)"
-                h_hi = h(hi)
-        else:
-            while h_lo >= 0.0:
-                hi, h_hi = lo, h_lo
-                lo *= 0.5
-                if lo < guess / _MAX_STRETCH:
-                    return None, n, "the optimal duration is zero (start and goal coincide)"
-                h_lo = h(lo)
-        tf = brentq(h, lo, hi, xtol=_TF_RTOL * lo, rtol=4 * np.finfo(float).eps)
-        return float(tf), n, ""
+        tf = _secant_root(h, guess)
+        if tf is None:
+            return None, n, "no finite optimal duration found (dJ/dtf does not change sign)"
+        return tf, n, ""
 
     def minimize_cost(self, cost_fn: Any, guess: float) -> tuple[float, int]:
         """Bounded Brent minimisation of J(tf) around ``guess`` (used when kd depends on tf)."""
@@ -512,6 +559,46 @@ class _Case:
             else:
                 return x, n
         return x, n
+
+
+def _secant_root(h: Any, guess: float) -> float | None:
+    """Root of an increasing h(t) on t > 0: secant steps from ``guess``, safeguarded by a
+    bracket (bisection in log t when a step leaves it, doubling/halving until one exists)."""
+    lo = hi = math.nan  # h(lo) < 0 <= h(hi) once found
+    t0 = guess
+    h0 = h(t0)
+    if h0 == 0.0:
+        return t0
+    if h0 < 0.0:
+        lo = t0
+        t1 = t0 * 1.01
+    else:
+        hi = t0
+        t1 = t0 * 0.99
+    for _ in range(200):
+        h1 = h(t1)
+        if h1 == 0.0:
+            return t1
+        if h1 < 0.0:
+            if not lo >= t1:  # also when lo is nan
+                lo = max(t1, lo) if lo == lo else t1
+        elif not hi <= t1:
+            hi = min(t1, hi) if hi == hi else t1
+        have = lo == lo and hi == hi
+        if have and hi - lo <= _TF_RTOL * lo:
+            return 0.5 * (lo + hi)
+        t2 = t1 - h1 * (t1 - t0) / (h1 - h0) if h1 != h0 else math.nan
+        if have:
+            if not (lo < t2 < hi):
+                t2 = math.sqrt(lo * hi)
+        elif not (0.25 * t1 < t2 < 4.0 * t1):
+            t2 = 2.0 * t1 if h1 < 0.0 else 0.5 * t1
+            if t2 > guess * _MAX_STRETCH or t2 < guess / _MAX_STRETCH:
+                return None
+        if abs(t2 - t1) <= _TF_RTOL * t1:
+            return t2
+        t0, h0, t1 = t1, h1, t2
+    return None
 
 
 def _opt_float(name: str, value: Any, *, positive: bool = True) -> float | None:
@@ -550,6 +637,25 @@ def solve(
     a :class:`Solution` with status ``"infeasible"`` and a message.
     """
     t_start = time.perf_counter()
+    # The fast path (fixed duration, no limits, exact): validate by comparisons only.
+    if (
+        duration_s is not None
+        and max_speed_m_s is None
+        and max_thrust_n is None
+        and method != "long_haul"
+        and type(start) is BoundaryState
+        and type(goal) is BoundaryState
+        and type(vehicle) is Vehicle
+        and vehicle.aero is None
+        and type(duration_s) in (float, int)
+        and 0.0 < duration_s < math.inf
+        and long_haul_tol_m == LONG_HAUL_TOL_M
+    ):
+        tf = float(duration_s)
+        m = vehicle.mass_kg
+        kd = vehicle.drag_kg_s
+        if method == "exact" or kd * tf < LONG_HAUL_MIN_Q * m:
+            return _fast_exact(start, goal, vehicle, tf, m, kd, method, t_start)
     if not isinstance(start, BoundaryState):
         raise InvalidInputError(f"solve.start must be a BoundaryState, got {start!r}")
     if not isinstance(goal, BoundaryState):
@@ -568,33 +674,49 @@ def solve(
         start, goal, vehicle, tf_fixed, vmax, tmax, method, LONG_HAUL_TOL_M if tol is None else tol
     )
     case = _Case(start, goal, vehicle)
-
-    # The fast path: fixed duration, exact, no limits.
-    if (
-        tf_fixed is not None
-        and vmax is None
-        and tmax is None
-        and (
-            method == "exact"
-            or (
-                method == "auto"
-                and vehicle.drag_for(case.dist, tf_fixed) * tf_fixed < LONG_HAUL_MIN_Q * case.m
-            )
-        )
-    ):
-        traj, cost, kd = case.exact_trajectory(tf_fixed, problem)
-        return Solution(
-            "ok",
-            problem,
-            traj,
-            tf_fixed,
-            cost,
-            "exact",
-            kd,
-            kd * tf_fixed / case.m,
-            solve_time_s=time.perf_counter() - t_start,
-        )
     return _solve_general(case, problem, t_start)
+
+
+def _fast_exact(
+    start: BoundaryState,
+    goal: BoundaryState,
+    vehicle: Vehicle,
+    tf: float,
+    m: float,
+    kd: float,
+    method: Method,
+    t_start: float,
+) -> Solution:
+    p0, v0 = start.position_m, start.velocity_m_s
+    pf, vf = goal.position_m, goal.velocity_m_s
+    ax = exact_axes(p0, v0, pf, vf, m, kd, tf)
+    g = vehicle.gravity_m_s2 if kd == 0.0 else vehicle.effective_gravity(kd)
+    cost = (
+        ax.j_u
+        - m
+        * (
+            g[0] * (m * (vf[0] - v0[0]) + kd * (pf[0] - p0[0]))
+            + g[1] * (m * (vf[1] - v0[1]) + kd * (pf[1] - p0[1]))
+            + g[2] * (m * (vf[2] - v0[2]) + kd * (pf[2] - p0[2]))
+        )
+        + (0.5 * m * m * (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) + vehicle.time_weight) * tf
+    )
+    traj = Trajectory(
+        "exp" if ax.q >= 1.0 else "poly",
+        _ExactBuilder(ax, p0, v0, m, kd, tf, g),
+        ax.alpha,
+        tf,
+        kd,
+        cost,
+        "exact",
+        start,
+        goal,
+        vehicle,
+    )
+    args = (start, goal, vehicle, tf, None, None, method, LONG_HAUL_TOL_M)
+    return Solution(
+        "ok", args, traj, tf, cost, "exact", kd, ax.q, solve_time_s=time.perf_counter() - t_start
+    )
 
 
 def _infeasible(

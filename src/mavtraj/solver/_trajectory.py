@@ -15,8 +15,8 @@ Sampling is one small matrix product, so 1000 samples cost a few microseconds.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
@@ -75,7 +75,6 @@ class Trajectory:
 
     def __init__(
         self,
-        *,
         basis: Basis,
         coef_builder: Callable[[], FloatArray],
         alpha: float,
@@ -131,25 +130,36 @@ class Trajectory:
             self._dcoef = d
         return self._dcoef
 
-    def _basis_matrix(self, t: FloatArray) -> FloatArray:
+    def _basis_rows(self, t: FloatArray) -> FloatArray:
+        """The basis functions at times ``t``, as contiguous rows (K, N)."""
         tf = self.duration_s
+        n = t.shape[0]
         if self._basis == "exp":
             a = self._alpha
-            b = np.empty((t.shape[0], 4))
-            b[:, 0] = 1.0
-            b[:, 1] = t
-            np.exp(-a * t, out=b[:, 2])
-            np.exp(-a * (tf - t), out=b[:, 3])
+            b = np.empty((4, n))
+            b[0] = 1.0
+            b[1] = t
+            np.multiply(t, -a, out=b[2])
+            np.exp(b[2], out=b[2])
+            np.subtract(t, tf, out=b[3])
+            np.multiply(b[3], a, out=b[3])
+            np.exp(b[3], out=b[3])
             return b
         k = self.coefficients.shape[0]
-        s = t / tf if tf > 0 else np.zeros_like(t)
-        b = np.empty((t.shape[0], k))
-        b[:, 0] = 1.0
+        b = np.empty((k, n))
+        b[0] = 1.0
         if k > 1:
-            b[:, 1] = s
+            if tf > 0:
+                np.multiply(t, 1.0 / tf, out=b[1])
+            else:
+                b[1] = 0.0
+            s = b[1]
             for j in range(2, k):
-                np.multiply(b[:, j - 1], s, out=b[:, j])
+                np.multiply(b[j - 1], s, out=b[j])
         return b
+
+    def _basis_matrix(self, t: FloatArray) -> FloatArray:
+        return self._basis_rows(t).T
 
     def _times(self, t: ArrayLike) -> FloatArray:
         arr = np.asarray(t, dtype=np.float64)
@@ -157,13 +167,20 @@ class Trajectory:
             arr = arr.reshape(1)
         if arr.ndim != 1:
             raise InvalidInputError(f"sample times must be a 1-D array, got shape {arr.shape}")
-        if not np.all(np.isfinite(arr)):
+        if arr.shape[0] == 0:
+            return arr
+        lo = float(arr.min())
+        hi = float(arr.max())
+        if not (math.isfinite(lo) and math.isfinite(hi)):
             bad = arr[~np.isfinite(arr)][0]
             raise InvalidInputError(f"sample times must be finite, got {bad!r}")
-        return np.clip(arr, 0.0, self.duration_s)
+        if lo < 0.0 or hi > self.duration_s:
+            return np.clip(arr, 0.0, self.duration_s)
+        return arr
 
     def _eval(self, t: FloatArray, coef: FloatArray) -> FloatArray:
-        return self._basis_matrix(t) @ coef
+        out: FloatArray = self._basis_rows(t).T @ coef
+        return out
 
     # -- public sampling ------------------------------------------------------------------
     def sample(self, t: ArrayLike) -> TrajectorySample:
