@@ -1,0 +1,163 @@
+"""Vehicle profiles: TOML files in ``configs/vehicles/``, validated into frozen dataclasses.
+
+A profile has a ``[vehicle]`` table (the planner's parameters, SI units, frame-free) and an
+optional ``[mock]`` table (mock-autopilot parameters, read by ``sitl_mocks``). Unknown tables
+or keys are errors that name the key and the file.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from mavtraj.errors import ConfigError
+from mavtraj.solver import AeroDrag, Vehicle
+
+__all__ = ["Frame", "VehicleProfile", "gravity_vector", "load_vehicle", "parse_vehicle"]
+
+Frame = Literal["enu", "ned"]
+
+# key: (type, required, lower bound, bound inclusive)
+_VEHICLE_KEYS: dict[str, tuple[type, bool, float | None, bool]] = {
+    "name": (str, False, None, True),
+    "mass_kg": (float, True, 0.0, False),
+    "drag_kg_s": (float, False, 0.0, True),
+    "time_weight": (float, False, 0.0, True),
+    "gravity_m_s2": (float, False, 0.0, True),
+    "max_speed_m_s": (float, False, 0.0, False),
+    "max_thrust_n": (float, False, 0.0, False),
+    "drag_model": (str, False, None, True),
+    "drag_coefficient": (float, False, 0.0, False),
+    "length_m": (float, False, 0.0, False),
+    "air_density_kg_m3": (float, False, 0.0, False),
+}
+_TABLES = ("vehicle", "mock")
+_DRAG_MODELS = ("linear", "paper")
+
+
+def gravity_vector(g_m_s2: float, frame: Frame) -> tuple[float, float, float]:
+    """Gravity in the frame: ENU (z up) -> (0, 0, -g); NED (z down) -> (0, 0, +g)."""
+    if frame == "enu":
+        return (0.0, 0.0, -g_m_s2)
+    if frame == "ned":
+        return (0.0, 0.0, g_m_s2)
+    raise ConfigError(f"frame must be 'enu' or 'ned', got {frame!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleProfile:
+    """A validated vehicle profile. Frame-free: :meth:`vehicle` places gravity in a frame."""
+
+    name: str
+    mass_kg: float
+    drag_kg_s: float = 0.0
+    time_weight: float = 1.0
+    gravity_m_s2: float = 9.81
+    max_speed_m_s: float | None = None
+    max_thrust_n: float | None = None
+    drag_model: Literal["linear", "paper"] = "linear"
+    drag_coefficient: float | None = None
+    length_m: float | None = None
+    air_density_kg_m3: float | None = None
+    mock: dict[str, Any] = field(default_factory=dict)
+    source: str = "<memory>"
+
+    def aero(self) -> AeroDrag | None:
+        if self.drag_model != "paper":
+            return None
+        missing = [
+            k
+            for k in ("drag_coefficient", "length_m", "air_density_kg_m3")
+            if getattr(self, k) is None
+        ]
+        if missing:
+            raise ConfigError(
+                f"{self.source}: drag_model = 'paper' needs {', '.join(missing)} in [vehicle]"
+            )
+        assert self.drag_coefficient is not None
+        assert self.length_m is not None
+        assert self.air_density_kg_m3 is not None
+        return AeroDrag(self.drag_coefficient, self.length_m, self.air_density_kg_m3)
+
+    def vehicle(
+        self, frame: Frame = "ned", wind_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    ) -> Vehicle:
+        """The solver's :class:`Vehicle` with gravity and wind in ``frame``."""
+        aero = self.aero()
+        return Vehicle(
+            mass_kg=self.mass_kg,
+            drag_kg_s=0.0 if aero is not None else self.drag_kg_s,
+            time_weight=self.time_weight,
+            gravity_m_s2=gravity_vector(self.gravity_m_s2, frame),
+            wind_m_s=wind_m_s,
+            aero=aero,
+        )
+
+
+def parse_vehicle(data: dict[str, Any], source: str = "<memory>") -> VehicleProfile:
+    """Validate a parsed TOML document into a :class:`VehicleProfile`."""
+    for table in data:
+        if table not in _TABLES:
+            known = ", ".join(f"[{t}]" for t in _TABLES)
+            raise ConfigError(f"{source}: unknown table [{table}] (known: {known})")
+    veh = data.get("vehicle")
+    if not isinstance(veh, dict):
+        raise ConfigError(f"{source}: missing [vehicle] table")
+    mock = data.get("mock", {})
+    if not isinstance(mock, dict):
+        raise ConfigError(f"{source}: [mock] must be a table, got {mock!r}")
+    values: dict[str, Any] = {}
+    for key, raw in veh.items():
+        if key not in _VEHICLE_KEYS:
+            raise ConfigError(
+                f"{source}: unknown key vehicle.{key} = {raw!r} "
+                f"(known: {', '.join(sorted(_VEHICLE_KEYS))})"
+            )
+        typ, _, lower, inclusive = _VEHICLE_KEYS[key]
+        if typ is str:
+            if not isinstance(raw, str):
+                raise ConfigError(f"{source}: vehicle.{key} must be a string, got {raw!r}")
+            values[key] = raw
+            continue
+        if isinstance(raw, bool) or not isinstance(raw, int | float):
+            raise ConfigError(f"{source}: vehicle.{key} must be a number, got {raw!r}")
+        x = float(raw)
+        if not math.isfinite(x):
+            raise ConfigError(f"{source}: vehicle.{key} must be finite, got {x!r}")
+        if lower is not None and (x < lower or (x == lower and not inclusive)):
+            op = ">=" if inclusive else ">"
+            raise ConfigError(f"{source}: vehicle.{key} must be {op} {lower:g}, got {x!r}")
+        values[key] = x
+    for key, (_, required, _, _) in _VEHICLE_KEYS.items():
+        if required and key not in values:
+            raise ConfigError(f"{source}: missing required key vehicle.{key}")
+    model = values.get("drag_model", "linear")
+    if model not in _DRAG_MODELS:
+        raise ConfigError(
+            f"{source}: vehicle.drag_model must be 'linear' or 'paper', got {model!r}"
+        )
+    profile = VehicleProfile(
+        name=values.get("name", Path(source).stem),
+        mock=dict(mock),
+        source=source,
+        **{k: v for k, v in values.items() if k != "name"},
+    )
+    profile.aero()  # checks the paper model's fields
+    return profile
+
+
+def load_vehicle(path: str | Path) -> VehicleProfile:
+    """Read and validate a vehicle profile TOML file."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"cannot read vehicle profile {str(p)!r}: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+    return parse_vehicle(data, str(p))

@@ -1,0 +1,248 @@
+"""``mavtraj plan``: one optimal trajectory (or a Pareto sweep of C_I), as text or JSON."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mavtraj.config import Frame, VehicleProfile, load_vehicle
+from mavtraj.errors import InvalidInputError
+from mavtraj.solver import BoundaryState, Problem, Solution, Vehicle, solve
+
+__all__ = ["add_parser", "parse_floats"]
+
+EXIT_INFEASIBLE = 1
+
+
+def parse_floats(flag: str, text: str, sizes: tuple[int, ...]) -> tuple[float, ...]:
+    """``"1,2,3"`` -> (1.0, 2.0, 3.0); errors name the flag, the item and the value."""
+    parts = [p.strip() for p in text.split(",")]
+    if len(parts) not in sizes:
+        want = " or ".join(str(s) for s in sizes)
+        raise InvalidInputError(f"{flag} needs {want} comma-separated numbers, got {text!r}")
+    out = []
+    for i, p in enumerate(parts):
+        try:
+            x = float(p)
+        except ValueError:
+            raise InvalidInputError(f"{flag} item {i} is not a number: {p!r}") from None
+        if not math.isfinite(x):
+            raise InvalidInputError(f"{flag} item {i} must be finite, got {p!r}")
+        out.append(x)
+    return tuple(out)
+
+
+def _state(flag: str, text: str) -> BoundaryState:
+    x = parse_floats(flag, text, (3, 6))
+    v = (x[3], x[4], x[5]) if len(x) == 6 else (0.0, 0.0, 0.0)
+    return BoundaryState((x[0], x[1], x[2]), v)
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser(
+        "plan",
+        help="compute an optimal trajectory",
+        description="Compute the effort/time-optimal trajectory between two states. "
+        "Positions [m] and velocities [m/s] are in --frame (NED: z down, the MAVLink frame; "
+        "ENU: z up, the paper's frame); gravity points down in that frame.",
+    )
+    p.add_argument("--from", dest="start", metavar="X,Y,Z[,VX,VY,VZ]", help="start state")
+    p.add_argument("--to", dest="goal", metavar="X,Y,Z[,VX,VY,VZ]", help="goal state")
+    p.add_argument("--vehicle", metavar="FILE.toml", help="vehicle profile (configs/vehicles)")
+    p.add_argument("--mass", type=float, help="mass [kg] (overrides the profile)")
+    p.add_argument("--drag", type=float, help="linear drag kd [kg/s] (overrides the profile)")
+    p.add_argument("--time-weight", type=float, help="C_I [N^2] (overrides the profile)")
+    p.add_argument("--gravity", type=float, help="gravity magnitude [m/s^2] (default 9.81)")
+    p.add_argument("--frame", choices=("enu", "ned"), default="ned", help="default ned")
+    p.add_argument("--wind", metavar="X,Y,Z", help="constant wind [m/s] in --frame")
+    p.add_argument(
+        "--drag-model",
+        choices=("linear", "paper"),
+        help="paper: kd from C_D, length and air density with v_avg = distance/duration",
+    )
+    p.add_argument("--drag-coefficient", type=float, help="C_D for --drag-model paper")
+    p.add_argument("--length", type=float, help="characteristic length l [m]")
+    p.add_argument("--air-density", type=float, help="air density [kg/m^3]")
+    p.add_argument("--duration", type=float, help="fixed final time [s] (default: optimal)")
+    p.add_argument("--max-speed", type=float, help="peak-speed limit [m/s] (default: profile)")
+    p.add_argument("--max-thrust", type=float, help="thrust limit [N] (default: profile)")
+    p.add_argument("--no-limits", action="store_true", help="ignore the profile's limits")
+    p.add_argument("--method", choices=("auto", "exact", "long_haul"), default="auto")
+    p.add_argument("--problem", metavar="FILE.json", help="replay a problem dumped by --json")
+    p.add_argument("--json", action="store_true", help="JSON on stdout")
+    p.add_argument("--plot", metavar="FILE.png", help="figure like the paper's Fig. 2")
+    p.add_argument("--pareto", type=int, metavar="N", help="sweep C_I over N values (Fig. 3)")
+    p.add_argument(
+        "--pareto-range", default="0.01,1000", metavar="LO,HI", help="C_I range (log-spaced)"
+    )
+    p.add_argument("--pareto-csv", metavar="FILE.csv", help="write the sweep as CSV")
+    p.add_argument("--pareto-plot", metavar="FILE.png", help="plot effort against flight time")
+    p.set_defaults(func=run)
+
+
+def _profile(args: argparse.Namespace) -> VehicleProfile:
+    if args.vehicle:
+        prof = load_vehicle(args.vehicle)
+    else:
+        if args.mass is None:
+            raise InvalidInputError(
+                "give --vehicle FILE.toml or --mass (and --drag, --time-weight)"
+            )
+        prof = VehicleProfile(name="command line", mass_kg=args.mass)
+    over: dict[str, Any] = {}
+    for flag, key in (
+        ("mass", "mass_kg"),
+        ("drag", "drag_kg_s"),
+        ("time_weight", "time_weight"),
+        ("gravity", "gravity_m_s2"),
+        ("drag_model", "drag_model"),
+        ("drag_coefficient", "drag_coefficient"),
+        ("length", "length_m"),
+        ("air_density", "air_density_kg_m3"),
+        ("max_speed", "max_speed_m_s"),
+        ("max_thrust", "max_thrust_n"),
+    ):
+        v = getattr(args, flag)
+        if v is not None:
+            over[key] = v
+    if args.no_limits:
+        over.update(max_speed_m_s=None, max_thrust_n=None)
+    from dataclasses import replace
+
+    return replace(prof, **over)
+
+
+def _problem(args: argparse.Namespace) -> tuple[Problem, VehicleProfile | None]:
+    if args.problem:
+        try:
+            data = json.loads(Path(args.problem).read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError) as exc:
+            raise InvalidInputError(f"--problem {args.problem!r}: {exc}") from None
+        return Problem.from_dict(data.get("problem", data)), None
+    if not args.start or not args.goal:
+        raise InvalidInputError("give --from and --to (or --problem FILE.json)")
+    prof = _profile(args)
+    frame: Frame = args.frame
+    wind = parse_floats("--wind", args.wind, (3,)) if args.wind else (0.0, 0.0, 0.0)
+    veh = prof.vehicle(frame, (wind[0], wind[1], wind[2]))
+    return (
+        Problem(
+            _state("--from", args.start),
+            _state("--to", args.goal),
+            veh,
+            args.duration,
+            prof.max_speed_m_s,
+            prof.max_thrust_n,
+            args.method,
+        ),
+        prof,
+    )
+
+
+def _pareto(args: argparse.Namespace, problem: Problem) -> list[dict[str, Any]]:
+    lo, hi = parse_floats("--pareto-range", args.pareto_range, (2,))
+    if not (0.0 < lo < hi):
+        raise InvalidInputError(f"--pareto-range needs 0 < LO < HI, got {args.pareto_range!r}")
+    if args.pareto < 2:
+        raise InvalidInputError(f"--pareto needs at least 2 points, got {args.pareto}")
+    rows = []
+    v = problem.vehicle
+    for ci in np.geomspace(lo, hi, args.pareto):
+        veh = Vehicle(v.mass_kg, v.drag_kg_s, float(ci), v.gravity_m_s2, v.wind_m_s, v.aero)
+        sol = solve(
+            problem.start,
+            problem.goal,
+            veh,
+            problem.duration_s,
+            max_speed_m_s=problem.max_speed_m_s,
+            max_thrust_n=problem.max_thrust_n,
+            method=problem.method,
+        )
+        rows.append(
+            {
+                "time_weight": float(ci),
+                "status": sol.status,
+                "duration_s": sol.duration_s,
+                "cost": sol.cost,
+                "effort": sol.cost - float(ci) * sol.duration_s,
+            }
+        )
+    return rows
+
+
+def run(args: argparse.Namespace) -> int:
+    problem, prof = _problem(args)
+    if args.pareto:
+        rows = _pareto(args, problem)
+        if args.pareto_csv:
+            with open(args.pareto_csv, "w", newline="", encoding="utf-8") as fh:
+                w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+                w.writeheader()
+                w.writerows(rows)
+        if args.pareto_plot:
+            from mavtraj.plots import plot_pareto
+
+            ok = [r for r in rows if r["status"] != "infeasible"]
+            plot_pareto(
+                [r["time_weight"] for r in ok],
+                [r["duration_s"] for r in ok],
+                [r["effort"] for r in ok],
+                args.pareto_plot,
+            )
+        if args.json:
+            print(json.dumps(rows, indent=2))
+        else:
+            print(f"{'C_I':>12} {'status':>14} {'tf [s]':>12} {'effort':>14} {'J':>14}")
+            for r in rows:
+                print(
+                    f"{r['time_weight']:12.5g} {r['status']:>14} {r['duration_s']:12.6g} "
+                    f"{r['effort']:14.8g} {r['cost']:14.8g}"
+                )
+        return 0
+    sol = problem.solve()
+    return _report(args, sol, prof)
+
+
+def _report(args: argparse.Namespace, sol: Solution, prof: VehicleProfile | None) -> int:
+    out = sol.summary()
+    out["frame"] = args.frame if prof is not None else "caller's (see problem.vehicle.gravity_m_s2)"
+    if prof is not None:
+        out["vehicle"] = prof.name
+    if args.plot and sol.trajectory is not None:
+        from mavtraj.plots import plot_solution
+
+        out["plot"] = str(plot_solution(sol, args.plot, frame=args.frame))
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        print(f"status:            {sol.status}" + (f" ({sol.message})" if sol.message else ""))
+        if sol.trajectory is not None:
+            print(f"method:            {sol.method}")
+            print(f"duration:          {sol.duration_s:.6f} s")
+            print(f"cost J:            {sol.cost:.6f}")
+            print(
+                f"drag kd:           {sol.drag_kg_s:.6g} kg/s (Q = kd tf / m = "
+                f"{sol.characteristic_q:.6g})"
+            )
+            print(
+                f"peak speed:        {out['max_speed_m_s']:.4f} m/s at {out['t_max_speed_s']:.4f} s"
+            )
+            print(
+                f"peak thrust:       {out['max_thrust_n']:.4f} N at {out['t_max_thrust_s']:.4f} s"
+            )
+            print(f"peak acceleration: {out['max_acceleration_m_s2']:.4f} m/s^2")
+            if sol.method == "long_haul":
+                print(f"boundary defect:   {sol.boundary_defect_m:.3e} m")
+            if "plot" in out:
+                print(f"plot:              {out['plot']}")
+    if sol.status == "infeasible":
+        print(f"mavtraj plan: infeasible: {sol.message}", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    return 0
