@@ -1,0 +1,58 @@
+"""Shared helpers for the flight integration tests (real loopback sockets to sitl_mocks)."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+from mavtraj.fly import FlightResult, FlyOptions, fly
+from mavtraj.link.base import AutopilotKind
+from mavtraj.link.mavlink_link import MavlinkLink
+from mavtraj.solver import Vehicle
+
+SPEEDUP = 4.0  # mock sim time runs this much faster; the stream follows the autopilot clock
+
+# The paper's Case 1 small rotorcraft (DJI Phantom 4 Pro), NED gravity.
+CASE1_NED = Vehicle(mass_kg=1.388, drag_kg_s=0.08, time_weight=10.0, gravity_m_s2=(0.0, 0.0, 9.81))
+
+# Issue 3's bounds.
+FINAL_POSITION_M = 0.3
+RMS_TRACKING_M = 0.5
+P99_FACTOR = 1.5
+
+
+def px4_link(mock, expected=AutopilotKind.PX4, **kw) -> MavlinkLink:
+    return MavlinkLink(f"udpout:127.0.0.1:{mock.port}", expected, **kw)
+
+
+def ardupilot_link(mock, expected=AutopilotKind.ARDUPILOT, **kw) -> MavlinkLink:
+    return MavlinkLink(f"tcp:127.0.0.1:{mock.port}", expected, **kw)
+
+
+def run(link, **opts) -> FlightResult:
+    opts.setdefault("vehicle", CASE1_NED)
+    opts.setdefault("arm", True)
+    try:
+        return fly(link, FlyOptions(**opts))
+    finally:
+        link.close()
+
+
+def assert_bounds(result: FlightResult, rate_hz: float = 50.0) -> None:
+    s = result.summary
+    assert s["status"] == "ok", result.message
+    assert result.exit_code == 0
+    assert s["final_position_error_m"] <= FINAL_POSITION_M, s
+    assert s["rms_tracking_error_m"] <= RMS_TRACKING_M, s
+    assert s["setpoint_interval_s"]["p99"] <= P99_FACTOR / rate_hz, s
+
+
+def no_stream_threads() -> bool:
+    return not any(t.name == "mavtraj-stream" and t.is_alive() for t in threading.enumerate())
+
+
+def setpoints_stopped(mock, settle_s: float = 0.3) -> bool:
+    """True when the mock receives no more setpoints (wall time; the mock may be sped up)."""
+    n0 = mock.stats().get("setpoints", 0)
+    time.sleep(settle_s)
+    return mock.stats().get("setpoints", 0) == n0
