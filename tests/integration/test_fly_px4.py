@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 
 import pytest
-from sitl_mocks import MockOptions, Px4Mock
 
+from sitl_mocks import MockOptions, Px4Mock
 from tests.integration.test_fly_support import (
     SPEEDUP,
     assert_bounds,
