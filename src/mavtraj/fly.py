@@ -20,6 +20,7 @@ import importlib
 import inspect
 import logging
 import math
+import time
 import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -438,6 +439,8 @@ class _Flight:
                     self._start_stream(HoldSource(cur.position_ned_m, self._yaw_now(cur).yaw_rad))
                 self.status = d.reason.value
                 self.message = f"watchdog held the vehicle: {d.reason.value}"
+                if d.reason is Reason.TELEMETRY_LOST:
+                    self._watch_silence()
                 return
             if d.action is Action.REPLAN:
                 log.warning("watchdog: replan (deviation %.2f m)", d.deviation_m or 0.0)
@@ -452,6 +455,19 @@ class _Flight:
                 self.replans += 1
             t_end = src.t_start_s + src.duration_s
             if opts.hold_s is not None and now >= t_end + opts.hold_s:
+                return
+
+    def _watch_silence(self) -> None:
+        """Telemetry stopped: keep holding and watching until it returns or the link is lost
+        (the watchdog then raises the abort)."""
+        wall_deadline = time.monotonic() + self.opts.limits.heartbeat_timeout_s + 0.5
+        while time.monotonic() < wall_deadline:
+            self._sleep(MONITOR_PERIOD_S)
+            h = self.link.health()
+            d = decide(None, self.link.state(), h, self.replans, self.opts.limits)
+            if d.action is Action.ABORT:
+                raise _Abort(d.reason)
+            if h.telemetry_age_s <= self.opts.limits.telemetry_timeout_s:
                 return
 
     def _source_at(self, t: float) -> TrajectorySource | None:

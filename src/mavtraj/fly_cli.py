@@ -112,6 +112,7 @@ def options_from_args(args: argparse.Namespace) -> FlyOptions:
         on_end=args.on_end,
         hold_s=args.hold_s if args.on_end == "handover" else None,
         ready_timeout_s=args.ready_timeout,
+        identify_timeout_s=args.identify_timeout,
     )
 
 
@@ -182,6 +183,8 @@ def _add_fly_flags(p: argparse.ArgumentParser) -> None:
                    help="time the stream on the wall clock or the autopilot's (auto: "
                    "the autopilot's when it runs off real time, e.g. a sped-up SITL)")  # fmt: skip
     p.add_argument("--system-id", type=int, help="autopilot system id (default: first heard)")
+    p.add_argument("--identify-timeout", type=float, default=10.0, metavar="S",
+                   help="wait this long for the autopilot's HEARTBEAT [s]")  # fmt: skip
     p.add_argument("--ready-timeout", type=float, default=90.0, metavar="S",
                    help="wait this long for a position estimate [s]")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -246,7 +249,7 @@ def run_demo(args: argparse.Namespace) -> int:
             record=args.record, baud=57600, vehicle=profile, frame="ned", arm=True,
             takeoff_alt=3.0, duration=None, max_speed=DEMO_MAX_SPEED_M_S, max_thrust=None,
             rate=None, yaw="hold", on_end="handover", hold_s=1.0, clock="auto",
-            system_id=None, ready_timeout=60.0, json=args.json, plot=args.plot,
+            system_id=None, ready_timeout=60.0, identify_timeout=10.0, json=args.json, plot=args.plot,
         )  # fmt: skip
         rc = run_fly(fly_args)
     if rc == 0 and args.plot and not args.json:

@@ -41,6 +41,7 @@ class WatchdogLimits:
 
     heartbeat_timeout_s: float = 3.0  # ~3 missed 1 Hz heartbeats
     telemetry_timeout_s: float = 1.0
+    silent_heartbeat_s: float = 1.5  # with telemetry stale too, a heartbeat this old = link lost
     replan_deviation_m: float = 1.5
     hold_deviation_m: float = 10.0
     max_replans: int = 3
@@ -49,6 +50,7 @@ class WatchdogLimits:
         for name in (
             "heartbeat_timeout_s",
             "telemetry_timeout_s",
+            "silent_heartbeat_s",
             "replan_deviation_m",
             "hold_deviation_m",
         ):
@@ -82,13 +84,16 @@ def decide(
 ) -> Decision:
     """What to do now. ``expected_position_ned_m`` is the plan at the state's sample time
     (None when no plan is being flown, e.g. while holding)."""
-    if not health.heartbeat_age_s <= limits.heartbeat_timeout_s:
+    telemetry_stale = not health.telemetry_age_s <= limits.telemetry_timeout_s
+    if not health.heartbeat_age_s <= limits.heartbeat_timeout_s or (
+        telemetry_stale and not health.heartbeat_age_s <= limits.silent_heartbeat_s
+    ):
         return Decision(Action.ABORT, Reason.LINK_LOST)
     if not state.in_guided_mode:
         return Decision(Action.ABORT, Reason.PILOT_TAKEOVER)
     if not state.armed:
         return Decision(Action.ABORT, Reason.DISARMED)
-    if not health.telemetry_age_s <= limits.telemetry_timeout_s or state.position_ned_m is None:
+    if telemetry_stale or state.position_ned_m is None:
         return Decision(Action.HOLD, Reason.TELEMETRY_LOST)
     if expected_position_ned_m is None:
         return Decision(Action.CONTINUE, Reason.NOMINAL)

@@ -37,6 +37,11 @@ def test_disarm_aborts():
     assert decide(None, state(armed=False), health(), 0).reason is Reason.DISARMED
 
 
+def test_everything_silent_is_a_lost_link():
+    d = decide((0.0, 0.0, -5.0), state(), health(hb=1.6, tel=1.6), 0)
+    assert (d.action, d.reason) == (Action.ABORT, Reason.LINK_LOST)
+
+
 def test_stale_telemetry_holds():
     d = decide((0.0, 0.0, -5.0), state(), health(tel=2.0), 0)
     assert (d.action, d.reason) == (Action.HOLD, Reason.TELEMETRY_LOST)
