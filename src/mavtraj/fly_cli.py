@@ -249,7 +249,8 @@ def run_demo(args: argparse.Namespace) -> int:
             record=args.record, baud=57600, vehicle=profile, frame="ned", arm=True,
             takeoff_alt=3.0, duration=None, max_speed=DEMO_MAX_SPEED_M_S, max_thrust=None,
             rate=None, yaw="hold", on_end="handover", hold_s=1.0, clock="auto",
-            system_id=None, ready_timeout=60.0, identify_timeout=10.0, json=args.json, plot=args.plot,
+            system_id=None, ready_timeout=60.0, identify_timeout=10.0, json=args.json,
+            plot=args.plot,
         )  # fmt: skip
         rc = run_fly(fly_args)
     if rc == 0 and args.plot and not args.json:
