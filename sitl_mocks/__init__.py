@@ -8,6 +8,7 @@ with point-mass physics, a cascaded position controller and seeded fault injecti
 Frames: local NED (x north, y east, z down), SI units. See sitl_mocks/README.md.
 """
 
+from sitl_mocks.ardupilot import COPTER_MODES, ArduPilotMock
 from sitl_mocks.base import MockAutopilot, Truth
 from sitl_mocks.options import (
     FAULT_KINDS,
@@ -21,8 +22,10 @@ from sitl_mocks.options import (
 from sitl_mocks.px4 import PX4_MODES, Px4Mock
 
 __all__ = [
+    "COPTER_MODES",
     "FAULT_KINDS",
     "PX4_MODES",
+    "ArduPilotMock",
     "Faults",
     "MockAutopilot",
     "MockConfigError",

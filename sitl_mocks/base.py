@@ -552,18 +552,19 @@ class MockAutopilot:
     def _dispatch_command(self, msg: Any, command: int, p: tuple[float, ...]) -> None:
         m = self.m
         self._counters["commands"] += 1
+        self._counters[f"cmd_{command}"] += 1
         result: int | None
         if command == m.MAV_CMD_SET_MESSAGE_INTERVAL:
-            result = self._cmd_set_message_interval(int(p[0]), p[1])
+            result = self._cmd_set_message_interval(iparam(p[0]), p[1])
         elif command == m.MAV_CMD_REQUEST_MESSAGE:
             self.ack(
                 msg,
                 command,
                 m.MAV_RESULT_ACCEPTED
-                if self._can_send_once(int(p[0]))
+                if self._can_send_once(iparam(p[0]))
                 else m.MAV_RESULT_UNSUPPORTED,
             )
-            self._send_once(int(p[0]))
+            self._send_once(iparam(p[0]))
             return
         elif command == m.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             self.ack(msg, command, m.MAV_RESULT_ACCEPTED)
@@ -574,7 +575,7 @@ class MockAutopilot:
             self._send_once(m.MAVLINK_MSG_ID_HOME_POSITION)
             return
         elif command == m.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
-            if int(p[0]) != 1:
+            if iparam(p[0]) != 1:
                 result = m.MAV_RESULT_UNSUPPORTED
             elif self.armed:
                 result = m.MAV_RESULT_DENIED
@@ -905,6 +906,11 @@ class MockAutopilot:
 
     def _on_estimator_reset(self, offset_ned_m: tuple[float, float, float]) -> None:
         pass
+
+
+def iparam(x: float, default: int = 0) -> int:
+    """A command parameter as an int; NaN/inf (MAVSDK sends NaN for unused) -> default."""
+    return int(round(x)) if math.isfinite(x) else default
 
 
 def _param_id(raw: Any) -> str:

@@ -16,7 +16,7 @@ from typing import Any, ClassVar
 
 from pymavlink.dialects.v20 import common
 
-from sitl_mocks.base import MockAutopilot, ParamSpec
+from sitl_mocks.base import MockAutopilot, ParamSpec, iparam
 from sitl_mocks.physics import NAN, Target, hold_target
 
 __all__ = ["PX4_MODES", "Px4Mock"]
@@ -329,13 +329,13 @@ class Px4Mock(MockAutopilot):
     def _handle_command(self, msg: Any, command: int, p: tuple[float, ...]) -> int | None:
         m = self.m
         if command == m.MAV_CMD_COMPONENT_ARM_DISARM:
-            if p[0] >= 0.5:
-                return self._arm(force=round(p[1]) == FORCE_ARM_MAGIC)
-            return self._disarm(force=round(p[1]) == FORCE_ARM_MAGIC)
+            if iparam(p[0]) == 1:
+                return self._arm(force=iparam(p[1]) == FORCE_ARM_MAGIC)
+            return self._disarm(force=iparam(p[1]) == FORCE_ARM_MAGIC)
         if command == m.MAV_CMD_DO_SET_MODE:
-            if not int(p[0]) & m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            if not iparam(p[0]) & m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
                 return m.MAV_RESULT_UNSUPPORTED
-            return self._request_mode(int(p[1]), int(p[2]))
+            return self._request_mode(iparam(p[1]), iparam(p[2]))
         if command == m.MAV_CMD_NAV_TAKEOFF:
             if self.faults.refuse_mode:
                 self.statustext("Mode change denied (injected fault)", m.MAV_SEVERITY_CRITICAL)
