@@ -195,8 +195,8 @@ class LinkEndpoint:
         self.counters["tcp_disconnects"] += 1
 
     # --- receive ---
-    def _read_raw(self, now_s: float) -> list[bytes]:
-        chunks: list[bytes] = []
+    def _read_raw(self, now_s: float) -> list[tuple[bytes, tuple[str, int] | None]]:
+        chunks: list[tuple[bytes, tuple[str, int] | None]] = []
         kind = self.spec.kind
         if kind == "tcpin" and self._sock is None and self._listen is not None:
             try:
@@ -226,10 +226,9 @@ class LinkEndpoint:
             return chunks
         for _ in range(1000):
             try:
+                addr = None
                 if kind.startswith("udp"):
                     data, addr = self._sock.recvfrom(65535)
-                    if kind == "udpin":
-                        self._peer = addr
                 else:
                     data = self._sock.recv(65536)
                     if not data:
@@ -248,15 +247,18 @@ class LinkEndpoint:
                 self.counters["socket_errors"] += 1
                 break
             self.counters["rx_bytes"] += len(data)
-            chunks.append(data)
+            chunks.append((data, addr))
         return chunks
 
     def poll(self, now_s: float) -> list[Any]:
         """Read the socket and return the received messages that are due at ``now_s``."""
-        for data in self._read_raw(now_s):
+        for data, addr in self._read_raw(now_s):
             if self.cut:
                 self.counters["rx_cut"] += 1
                 continue
+            if addr is not None:
+                # UDP: a datagram holds whole messages; never let garbage swallow the next one
+                self._parser = self._new_mav()
             try:
                 msgs = self._parser.parse_buffer(data) or []
             except Exception:  # pymavlink raises on some malformed input even when robust
@@ -264,9 +266,15 @@ class LinkEndpoint:
                 self._parser = self._new_mav()
                 continue
             for msg in msgs:
-                if msg.get_type() == "BAD_DATA":
+                mtype = msg.get_type()
+                if mtype == "BAD_DATA":
                     self.counters["rx_bad"] += 1
                     continue
+                if mtype.startswith("UNKNOWN"):  # unknown id: no CRC check possible
+                    self.counters["rx_unknown"] += 1
+                    continue
+                if addr is not None and self.spec.kind == "udpin":
+                    self._peer = addr  # reply to whoever last sent valid MAVLink
                 if self.faults.loss_up > 0.0 and self.rng.random() < self.faults.loss_up:
                     self.counters["rx_dropped"] += 1
                     continue
