@@ -158,9 +158,7 @@ def solve_mp(
         g = _mpf_vec(gravity)
         w = _mpf_vec(wind)
         c = tuple(m_ * gi + kd_ * wi for gi, wi in zip(g, w, strict=True))
-        axes = tuple(
-            solve_axis(x0[i], x0[i + 3], xf[i], xf[i + 3], m, kd, tf) for i in range(3)
-        )
+        axes = tuple(solve_axis(x0[i], x0[i + 3], xf[i], xf[i + 3], m, kd, tf) for i in range(3))
         cost = mp.mpf(float(time_weight)) * tf_
         for i, ax in enumerate(axes):
             dp = mp.mpf(float(xf[i])) - mp.mpf(float(x0[i]))

@@ -1,0 +1,228 @@
+"""Hypothesis properties of mavtraj.solver over random 3-D problems.
+
+Random start/goal states, masses 0.1-1000 kg, drag from exactly 0 to Q = kd·tf/m = 800,
+durations, gravity vectors, time weights. Deterministic (derandomize=True, no database) so
+failures reproduce; every failing example is printed by Hypothesis as pasteable input.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from tests._reference.mp_closed_form import cost_mp, solve_mp
+from tests._reference.solver_io import sample, states, vehicle
+
+solver = pytest.importorskip("mavtraj.solver")
+solve = solver.solve
+solve_many = solver.solve_many
+
+PROFILE = settings(
+    derandomize=True,
+    database=None,
+    deadline=None,
+    max_examples=150,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+EPS = np.finfo(float).eps
+
+
+def log_uniform(lo: float, hi: float) -> st.SearchStrategy[float]:
+    return st.floats(math.log10(lo), math.log10(hi)).map(lambda e: 10.0**e)
+
+
+coord = st.floats(-1000.0, 1000.0, allow_subnormal=False)
+vel = st.floats(-40.0, 40.0, allow_subnormal=False)
+state6 = st.tuples(coord, coord, coord, vel, vel, vel).map(list)
+# Q values: exactly 0, the float64 trouble spots of the printed formulas (NOTES.md:
+# small Q cancellation, e^{2Q} overflow at 354.9, e^{Q} overflow at 709.8), and log-uniform.
+q_special = st.sampled_from(
+    [0.0, 1e-12, 1e-8, 1e-4, 0.5, 3.0, 5.0, 50.0, 354.0, 356.0, 709.0, 711.0, 800.0]
+)
+q_any = st.one_of(q_special, log_uniform(1e-12, 800.0))
+gravity = st.one_of(
+    st.just((0.0, 0.0, -9.81)),
+    st.just((0.0, 0.0, 9.81)),
+    st.tuples(*(st.floats(-12.0, 12.0),) * 3),
+)
+
+
+@st.composite
+def problems(draw: st.DrawFn, q: st.SearchStrategy[float] = q_any) -> dict:
+    m = draw(log_uniform(0.1, 1000.0))
+    tf = draw(log_uniform(0.05, 500.0))
+    qv = draw(q)
+    return {
+        "x0": draw(state6),
+        "xf": draw(state6),
+        "m": m,
+        "kd": qv * m / tf,
+        "ci": draw(st.floats(0.0, 100.0)),
+        "g": draw(gravity),
+        "tf": tf,
+    }
+
+
+def _solve(pb: dict, **kw: object):  # noqa: ANN202
+    start, goal = states(pb["x0"], pb["xf"])
+    return solve(start, goal, vehicle(pb["m"], pb["kd"], pb["ci"], pb["g"]), **kw)
+
+
+def _scales(pb: dict, tf: float) -> tuple[float, float]:
+    """(position, velocity) error scales: the flight's distance scale, plus float64 rounding
+    of the absolute coordinates (a 1e3 m coordinate carries ~1e-13 m of representation error)."""
+    x0, xf = np.asarray(pb["x0"]), np.asarray(pb["xf"])
+    dist = max(
+        float(np.linalg.norm(xf[:3] - x0[:3])),
+        tf * float(max(np.linalg.norm(x0[3:]), np.linalg.norm(xf[3:]))),
+    )
+    pos_abs = float(np.max(np.abs(np.r_[x0[:3], xf[:3]])))
+    return 1e-9 * dist + 8 * EPS * pos_abs, 1e-9 * dist / tf + 8 * EPS * float(
+        np.max(np.abs(np.r_[x0[3:], xf[3:]]))
+    )
+
+
+@PROFILE
+@given(pb=problems())
+def test_boundary_conditions_met(pb: dict) -> None:
+    sol = _solve(pb, duration_s=pb["tf"], method="exact")
+    assert sol.status == "ok"
+    s = sample(sol, [0.0, pb["tf"]])
+    tol_p, tol_v = _scales(pb, pb["tf"])
+    x0, xf = np.asarray(pb["x0"]), np.asarray(pb["xf"])
+    assert np.max(np.abs(s.position[0] - x0[:3])) <= tol_p
+    assert np.max(np.abs(s.velocity[0] - x0[3:])) <= tol_v
+    assert np.max(np.abs(s.position[1] - xf[:3])) <= tol_p
+    assert np.max(np.abs(s.velocity[1] - xf[3:])) <= tol_v
+    assert np.all(np.isfinite(sample(sol, np.linspace(0, pb["tf"], 33)).thrust))
+
+
+@PROFILE
+@given(pb=problems())
+def test_auto_method_boundary_error_within_reported_defect(pb: dict) -> None:
+    sol = _solve(pb, duration_s=pb["tf"])
+    s = sample(sol, [pb["tf"]])
+    tol_p, _ = _scales(pb, pb["tf"])
+    miss = float(np.linalg.norm(s.position[0] - np.asarray(pb["xf"][:3])))
+    assert miss <= tol_p * math.sqrt(3) + sol.boundary_defect_m * (1 + 1e-6)
+
+
+def _cost_tolerance(pb: dict, ref) -> float:  # noqa: ANN001
+    """1e-12 relative, widened only where J itself is ill-conditioned in float64: J is
+    ∫½|u|² - c·(mΔv + kdΔp) + ½|c|² tf + C_I tf (c = m g), and when those terms cancel
+    (a flight that is nearly free fall) a float64 result can't be better than eps·Σ|terms|."""
+    j = abs(float(ref.cost))
+    m, kd, tf = pb["m"], pb["kd"], pb["tf"]
+    c = np.asarray(pb["g"]) * m
+    dp = np.subtract(pb["xf"][:3], pb["x0"][:3])
+    dv = np.subtract(pb["xf"][3:], pb["x0"][3:])
+    terms = (
+        sum(abs(float(ax.energy)) for ax in ref.axes)
+        + float(np.sum(np.abs(c * (m * dv + kd * dp))))
+        + 0.5 * float(c @ c) * tf
+        + pb["ci"] * tf
+    )
+    return max(1e-12, 64 * EPS * terms / j)
+
+
+@PROFILE
+@given(pb=problems())
+def test_cost_matches_mpmath_closed_form(pb: dict) -> None:
+    sol = _solve(pb, duration_s=pb["tf"], method="exact")
+    ref = solve_mp(pb["x0"], pb["xf"], pb["m"], pb["kd"], pb["ci"], pb["g"], pb["tf"], dps=60)
+    assert sol.cost == pytest.approx(float(ref.cost), rel=_cost_tolerance(pb, ref))
+
+
+@PROFILE
+@given(pb=problems(q=q_special))
+def test_samples_match_mpmath_at_extreme_q(pb: dict) -> None:
+    sol = _solve(pb, duration_s=pb["tf"], method="exact")
+    ref = solve_mp(pb["x0"], pb["xf"], pb["m"], pb["kd"], pb["ci"], pb["g"], pb["tf"], dps=60)
+    ts = [0.13 * pb["tf"], 0.5 * pb["tf"], 0.91 * pb["tf"]]
+    s = sample(sol, ts)
+    tol_p, tol_v = _scales(pb, pb["tf"])
+    for k, t in enumerate(ts):
+        r = ref.sample_float(t)
+        assert np.max(np.abs(s.position[k] - r["p"])) <= tol_p
+        assert np.max(np.abs(s.velocity[k] - r["v"])) <= tol_v
+        tscale = max(float(np.max(np.abs(r["T"]))), pb["m"] * float(np.max(np.abs(pb["g"]))))
+        assert np.max(np.abs(s.thrust[k] - r["T"])) <= 1e-9 * tscale + 1e-9 * pb["m"] * tol_v
+
+
+@PROFILE
+@given(pb=problems(), frac=st.floats(0.3, 1.5))
+def test_speed_limit_respected_at_dense_samples(pb: dict, frac: float) -> None:
+    v_bc = max(np.linalg.norm(pb["x0"][3:]), np.linalg.norm(pb["xf"][3:]))
+    limit = max(0.5, frac * float(v_bc) * 1.5 + 1.0)
+    sol = _solve(pb, max_speed_m_s=limit)
+    if limit < v_bc:
+        assert sol.status == "infeasible"
+    if sol.status == "infeasible":
+        assert sol.trajectory is None
+        assert sol.message
+        return
+    t = np.linspace(0.0, sol.duration_s, 4001)
+    speed = np.linalg.norm(sample(sol, t).velocity, axis=1)
+    # tiny tolerance: the limit may be hit exactly at a peak (binding case), 1e-9 relative
+    assert speed.max() <= limit * (1 + 1e-9)
+    assert sol.trajectory.max_speed()[0] <= limit * (1 + 1e-9)
+    if sol.status == "ok":  # non-binding: it is the unconstrained optimum
+        free = _solve(pb)
+        assert sol.duration_s == pytest.approx(free.duration_s, rel=1e-9)
+
+
+@PROFILE
+@given(pb=problems(), frac=st.floats(0.5, 1.2))
+def test_thrust_limit_respected_at_dense_samples(pb: dict, frac: float) -> None:
+    free = _solve(pb)
+    limit = frac * free.trajectory.max_thrust()[0]
+    sol = _solve(pb, max_thrust_n=limit)
+    if sol.status == "infeasible":
+        assert sol.trajectory is None
+        assert sol.message
+        return
+    t = np.linspace(0.0, sol.duration_s, 4001)
+    thrust = np.linalg.norm(sample(sol, t).thrust, axis=1)
+    assert thrust.max() <= limit * (1 + 1e-9)
+    if frac >= 1.0:
+        assert sol.status == "ok"
+
+
+@PROFILE
+@given(pb=problems(q=st.one_of(st.just(0.0), log_uniform(1e-9, 400.0))))
+def test_free_time_is_local_minimum(pb: dict) -> None:
+    sol = _solve(pb, method="exact")
+    assert sol.status == "ok"
+    tf = sol.duration_s
+    args = (pb["x0"], pb["xf"], pb["m"], pb["kd"], pb["ci"], pb["g"])
+    j0 = cost_mp(*args, tf, dps=40)
+    for f in (1 - 1e-4, 1 + 1e-4):
+        # mpmath values carry no rounding noise; a relative slack of 1e-15 only covers the
+        # conversion of the final comparison
+        assert cost_mp(*args, tf * f, dps=40) >= j0 * (1 - 1e-15)
+    assert sol.cost == pytest.approx(
+        float(j0), rel=_cost_tolerance(pb, solve_mp(*args, tf, dps=40))
+    )
+
+
+@settings(PROFILE, max_examples=40)
+@given(rows=st.lists(problems(), min_size=1, max_size=12), free=st.booleans())
+def test_solve_many_agrees_with_solve(rows: list, free: bool) -> None:
+    # one vehicle per batch: take the first row's vehicle, each row keeps its own states/tf
+    pb0 = rows[0]
+    veh = vehicle(pb0["m"], pb0["kd"], pb0["ci"], pb0["g"])
+    starts = np.array([r["x0"] for r in rows], float)
+    goals = np.array([r["xf"] for r in rows], float)
+    tfs = None if free else np.array([r["tf"] for r in rows], float)
+    batch = solve_many(starts, goals, veh, duration_s=tfs)
+    assert np.shape(batch.cost) == (len(rows),)
+    for k, r in enumerate(rows):
+        st_, gl = states(r["x0"], r["xf"])
+        one = solve(st_, gl, veh, duration_s=None if free else r["tf"])
+        # same maths, different vectorisation: costs to 1e-12, free durations to 1e-10
+        assert batch.cost[k] == pytest.approx(one.cost, rel=1e-12)
+        assert batch.duration_s[k] == pytest.approx(one.duration_s, rel=1e-10 if free else 0)

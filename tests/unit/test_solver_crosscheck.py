@@ -1,0 +1,311 @@
+"""Independent cross-checks of mavtraj.solver: quadrature, ODE integration, a direct-transcription
+QP, a duration grid, dense sampling, Remark 3, wind, and the drag-free cubic.
+
+None of these compare the solver with itself: each recomputes the quantity by a different method
+(tests/_reference) from the problem data and, at most, the solver's thrust history.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tests._reference.mp_closed_form import cost_mp
+from tests._reference.numerics import (
+    cubic_min_energy,
+    integrate_dynamics,
+    quad_cost,
+    simpson_cost,
+)
+from tests._reference.solver_io import sample, states, thrust_fn, vehicle
+from tests._reference.transcription import solve_transcription
+
+solver = pytest.importorskip("mavtraj.solver")
+solve = solver.solve
+
+# (name, x0, xf, m, kd, C_I, gravity vector, tf, wind)
+PROBLEMS = [
+    (
+        "case1_fixed_kd",
+        [-1.5, 0.0, 1.0, 1.0, 0.0, -1.0],
+        [10.0, 2.0, 5.0, 0.0, 2.0, 0.0],
+        1.388,
+        0.08135543289028135,
+        10.0,
+        (0.0, 0.0, -9.81),
+        2.6813,
+        (0.0, 0.0, 0.0),
+    ),
+    (
+        "tilted_gravity_3d",
+        [3.0, -2.0, 7.0, -1.5, 2.5, 0.5],
+        [-20.0, 15.0, 1.0, 2.0, -1.0, -3.0],
+        4.2,
+        1.7,
+        3.0,
+        (1.0, -2.0, -9.5),
+        6.0,
+        (0.0, 0.0, 0.0),
+    ),
+    (
+        "high_drag_q30",
+        [0.0, 0.0, 10.0, 5.0, 0.0, 0.0],
+        [400.0, -100.0, 60.0, 0.0, 8.0, 1.0],
+        2.0,
+        1.5,
+        20.0,
+        (0.0, 0.0, -9.81),
+        40.0,
+        (0.0, 0.0, 0.0),
+    ),
+    (
+        "case2_firefly",
+        [-1.5, 0.0, 10.0, 30.0, 5.0, 3.0],
+        [17810.0, 26370.0, 3645.0, 4.0, 32.0, 0.0],
+        930.0,
+        33.89062716162314,
+        10.0,
+        (0.0, 0.0, -9.81),
+        736.3341511862307,
+        (0.0, 0.0, 0.0),
+    ),
+    (
+        "windy_ned",
+        [0.0, 0.0, -5.0, 0.0, 0.0, 0.0],
+        [30.0, -12.0, -25.0, 1.0, 0.0, 0.0],
+        1.5,
+        0.4,
+        8.0,
+        (0.0, 0.0, 9.81),
+        7.0,
+        (6.0, -3.0, 0.5),
+    ),
+]
+IDS = [p[0] for p in PROBLEMS]
+
+
+def _solve(p: tuple, **kw: object):  # noqa: ANN202
+    _, x0, xf, m, kd, ci, g, tf, w = p
+    start, goal = states(x0, xf)
+    kw.setdefault("duration_s", tf)
+    kw.setdefault("method", "exact")
+    return solve(start, goal, vehicle(m, kd, ci, g, wind=w), **kw)
+
+
+def _scale(x0: list, xf: list, tf: float) -> float:
+    """Distance scale of a problem: the straight line, or the speed·time if that is larger."""
+    dist = math.dist(x0[:3], xf[:3])
+    return max(dist, tf * max(np.linalg.norm(x0[3:]), np.linalg.norm(xf[3:])), 1.0)
+
+
+@pytest.mark.parametrize("p", PROBLEMS, ids=IDS)
+def test_cost_equals_quadrature_of_thrust(p: tuple) -> None:
+    sol = _solve(p)
+    tf, ci = p[7], p[5]
+    # adaptive Gauss-Kronrod asked for 1e-13: agreement to 1e-11 leaves room for its own error
+    jq = quad_cost(thrust_fn(sol), tf, ci)
+    assert sol.cost == pytest.approx(jq, rel=1e-11)
+    # composite Simpson on 20001 samples: error (h/τ)^4/180 with τ = min(tf, m/kd)
+    # boundary-layer width; ≤ 1e-10 for every problem here
+    t = np.linspace(0.0, tf, 20001)
+    js = simpson_cost(sample(sol, t).thrust, t, ci)
+    assert sol.cost == pytest.approx(js, rel=1e-10)
+
+
+@pytest.mark.parametrize("p", PROBLEMS, ids=IDS)
+def test_ode_under_solver_thrust_reaches_goal(p: tuple) -> None:
+    _, x0, xf, m, kd, _ci, g, tf, w = p
+    sol = _solve(p)
+    scale = _scale(x0, xf, tf)
+    xend = integrate_dynamics(
+        thrust_fn(sol), x0, m, kd, g, tf, wind=w, rtol=1e-10, atol_scale=scale
+    )
+    # DOP853 at rtol 1e-10 over the flight: global error ~1e-9 of the scale (measured
+    # ~1e-11); the bound 1e-8 of the scale (and of scale/tf for velocity) is what it guarantees.
+    assert np.max(np.abs(xend[:3] - np.asarray(xf[:3]))) <= 1e-8 * scale
+    assert np.max(np.abs(xend[3:] - np.asarray(xf[3:]))) <= 1e-8 * scale / tf
+    # the solver's own samples agree with the integrated path midway too
+    xmid = integrate_dynamics(thrust_fn(sol), x0, m, kd, g, tf / 2, wind=w, atol_scale=scale)
+    s = sample(sol, [tf / 2])
+    assert np.max(np.abs(s.position[0] - xmid[:3])) <= 1e-8 * scale
+    assert np.max(np.abs(s.velocity[0] - xmid[3:])) <= 1e-8 * scale / tf
+    # and acceleration is dv/dt of the model: (T - kd (v - w))/m + g
+    sm = sample(sol, np.linspace(0, tf, 9))
+    acc = (sm.thrust - kd * (sm.velocity - np.asarray(w))) / m + np.asarray(g)
+    assert np.max(np.abs(sm.acceleration - acc)) <= 1e-9 * np.max(np.abs(acc)) + 1e-12
+
+
+@pytest.mark.parametrize("p", PROBLEMS, ids=IDS)
+def test_direct_transcription_converges_to_solver_cost(p: tuple) -> None:
+    _, x0, xf, m, kd, ci, g, tf, w = p
+    sol = _solve(p)
+    ns = [100, 200, 400, 800]
+    res = [solve_transcription(x0, xf, m, kd, ci, g, tf, n, wind=w) for n in ns]
+    errs = np.array([(r.cost - sol.cost) / sol.cost for r in res])
+    # a piecewise-constant thrust is admissible, so the QP optimum bounds J* from above
+    assert np.all(errs > -1e-13), errs
+    rates = np.log2(errs[:-1] / errs[1:])
+    # O(h²): the last doubling (resolved boundary layers) must show a rate ≈ 2
+    assert 1.8 <= rates[-1] <= 2.2, (errs, rates)
+    assert errs[-1] <= 2e-3
+    # Richardson on the last pair cancels the h² term; what is left is O(h⁴)
+    rich = (4 * res[-1].cost - res[-2].cost) / 3
+    assert rich == pytest.approx(sol.cost, rel=max(1e-9, errs[-1] ** 2 * 10))
+    # the QP's nodal states approach the solver's path at the same O(h²)
+    s = sample(sol, res[-1].t_nodes)
+    scale = _scale(x0, xf, tf)
+    assert np.max(np.abs(res[-1].position - s.position)) <= 50 * errs[-1] * scale + 1e-9 * scale
+
+
+@pytest.mark.parametrize("p", PROBLEMS[:3] + PROBLEMS[4:], ids=IDS[:3] + IDS[4:])
+def test_free_time_is_grid_minimum(p: tuple) -> None:
+    _, x0, xf, m, kd, ci, g, _tf, w = p
+    sol = _solve(p, duration_s=None)
+    tf_opt = sol.duration_s
+    grid = np.linspace(0.7 * tf_opt, 1.4 * tf_opt, 141)  # spacing 0.5 % of tf_opt
+    # J(tf) at each grid duration from the independent mpmath closed form
+    j_grid = np.array([float(cost_mp(x0, xf, m, kd, ci, g, t, wind=w, dps=30)) for t in grid])
+    j_opt = float(cost_mp(x0, xf, m, kd, ci, g, tf_opt, wind=w, dps=30))
+    assert j_opt <= j_grid.min() * (1 + 1e-14)
+    spacing = grid[1] - grid[0]
+    assert abs(grid[np.argmin(j_grid)] - tf_opt) <= spacing
+    assert sol.cost == pytest.approx(j_opt, rel=1e-11)
+
+
+def test_free_time_is_grid_minimum_case2() -> None:
+    p = PROBLEMS[3]
+    _, x0, xf, m, kd, ci, g, _tf, w = p
+    sol = _solve(p, duration_s=None)
+    grid = np.linspace(0.8 * sol.duration_s, 1.25 * sol.duration_s, 91)
+    j_grid = np.array([float(cost_mp(x0, xf, m, kd, ci, g, t, dps=30)) for t in grid])
+    j_opt = float(cost_mp(x0, xf, m, kd, ci, g, sol.duration_s, dps=30))
+    assert j_opt <= j_grid.min() * (1 + 1e-14)
+    assert abs(grid[np.argmin(j_grid)] - sol.duration_s) <= grid[1] - grid[0]
+
+
+@pytest.mark.parametrize("p", PROBLEMS, ids=IDS)
+def test_peaks_agree_with_dense_sampling(p: tuple) -> None:
+    tf = p[7]
+    sol = _solve(p)
+    t = np.linspace(0.0, tf, 200001)
+    s = sample(sol, t)
+    speed = np.linalg.norm(s.velocity, axis=1)
+    thrust = np.linalg.norm(s.thrust, axis=1)
+    vmax, tv = sol.trajectory.max_speed()
+    tmax, tt = sol.trajectory.max_thrust()
+    # the true peak can only exceed the sampled one, by ≤ ½|f''| h² (h = tf/2e5) ~ 1e-10 rel
+    assert vmax >= speed.max() * (1 - 1e-12)
+    assert vmax <= speed.max() * (1 + 1e-8)
+    assert tmax >= thrust.max() * (1 - 1e-12)
+    assert tmax <= thrust.max() * (1 + 1e-8)
+    # and the reported times are where those values occur
+    s_at = sample(sol, [tv, tt])
+    assert np.linalg.norm(s_at.velocity[0]) == pytest.approx(vmax, rel=1e-12)
+    assert np.linalg.norm(s_at.thrust[1]) == pytest.approx(tmax, rel=1e-12)
+
+
+@pytest.mark.parametrize("p", PROBLEMS, ids=IDS)
+@pytest.mark.parametrize("kind", ["speed", "thrust"])
+def test_remark3_limit_binds_exactly(p: tuple, kind: str) -> None:
+    free = _solve(p, duration_s=None)
+    if kind == "speed":
+        peak0 = free.trajectory.max_speed()[0]
+        # below the free optimum's peak, above the boundary speeds → must bind
+        v_bc = max(np.linalg.norm(p[1][3:]), np.linalg.norm(p[2][3:]))
+        limit = v_bc + 0.8 * (peak0 - v_bc)
+        sol = _solve(p, duration_s=None, max_speed_m_s=limit)
+    else:
+        peak0 = free.trajectory.max_thrust()[0]
+        limit = 0.97 * peak0
+        sol = _solve(p, duration_s=None, max_thrust_n=limit)
+    if kind == "thrust" and sol.status == "infeasible":
+        pytest.skip(f"thrust limit {limit:.4g} N infeasible here: {sol.message}")
+    assert sol.status == "limit_binding", sol.message
+
+    def peak(s):  # noqa: ANN001, ANN202
+        tr = s.trajectory
+        return tr.max_speed()[0] if kind == "speed" else tr.max_thrust()[0]
+
+    assert peak(sol) == pytest.approx(limit, rel=1e-9)
+    # dense samples respect the limit
+    t = np.linspace(0.0, sol.duration_s, 50001)
+    ss = sample(sol, t)
+    vals = np.linalg.norm(ss.velocity if kind == "speed" else ss.thrust, axis=1)
+    assert vals.max() <= limit * (1 + 1e-9)
+    # a slightly shorter flight violates it (speed rises as tf shrinks: that is Remark 3)
+    if kind == "speed":
+        shorter = _solve(p, duration_s=sol.duration_s * (1 - 1e-6))
+        assert peak(shorter) > limit
+        assert sol.duration_s < free.duration_s
+
+
+@pytest.mark.parametrize("wind", [(6.0, -3.0, 0.5), (-15.0, 0.0, 0.0), (0.0, 0.0, 0.0)])
+def test_wind_matches_independent_transcription_and_mp(wind: tuple) -> None:
+    x0 = [0.0, 0.0, 2.0, 1.0, 0.0, 0.0]
+    xf = [40.0, 10.0, 12.0, 0.0, 3.0, 0.0]
+    m, kd, ci, g, tf = 2.5, 0.9, 5.0, (0.0, 0.0, -9.81), 8.0
+    start, goal = states(x0, xf)
+    sol = solve(start, goal, vehicle(m, kd, ci, g, wind=wind), duration_s=tf, method="exact")
+    jmp = float(cost_mp(x0, xf, m, kd, ci, g, tf, wind=wind, dps=50))
+    assert sol.cost == pytest.approx(jmp, rel=1e-12)
+    r1 = solve_transcription(x0, xf, m, kd, ci, g, tf, 400, wind=wind)
+    r2 = solve_transcription(x0, xf, m, kd, ci, g, tf, 800, wind=wind)
+    assert (4 * r2.cost - r1.cost) / 3 == pytest.approx(sol.cost, rel=1e-9)
+    # wind must matter: the no-wind cost differs (the comparison above would not be vacuous)
+    if any(wind):
+        calm = solve(start, goal, vehicle(m, kd, ci, g), duration_s=tf, method="exact")
+        assert abs(calm.cost - sol.cost) > 1e-3 * sol.cost
+    xend = integrate_dynamics(thrust_fn(sol), x0, m, kd, g, tf, wind=wind, atol_scale=50.0)
+    assert np.max(np.abs(xend - np.asarray(xf))) <= 1e-8 * 50.0
+
+
+@pytest.mark.parametrize(
+    ("x0", "xf", "tf"),
+    [
+        ([-1.5, 0.0, 1.0, 1.0, 0.0, -1.0], [10.0, 2.0, 5.0, 0.0, 2.0, 0.0], 2.6813),
+        ([0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [1e4, -3e3, 50.0, 0.0, 0.0, 0.0], 300.0),
+        ([5.0, 5.0, 5.0, 3.0, -2.0, 1.0], [5.0, 5.0, 5.0, -3.0, 2.0, -1.0], 0.01),
+    ],
+)
+def test_no_drag_is_the_minimum_energy_cubic(x0: list, xf: list, tf: float) -> None:
+    m, ci, g = 1.7, 4.0, np.array([0.0, 0.0, -9.81])
+    start, goal = states(x0, xf)
+    sol = solve(start, goal, vehicle(m, 0.0, ci, tuple(g)), duration_s=tf)
+    assert sol.characteristic_q == 0.0
+    t = np.linspace(0.0, tf, 101)
+    p, v, a = cubic_min_energy(x0, xf, tf, t)
+    s = sample(sol, t)
+    scale = _scale(x0, xf, tf)
+    # "exactly" up to float64 rounding of polynomials of this size: 1e-13 of the scale
+    assert np.max(np.abs(s.position - p)) <= 1e-13 * scale
+    assert np.max(np.abs(s.velocity - v)) <= 1e-13 * scale / tf
+    assert np.max(np.abs(s.acceleration - a)) <= 1e-13 * scale / tf**2
+    thrust = m * (a - g)
+    assert np.max(np.abs(s.thrust - thrust)) <= 1e-13 * (np.max(np.abs(thrust)))
+    # J of the cubic: ∫½|m(a - g)|² dt + C_I tf, a linear in t → exact Simpson on 3 points
+    tt = np.array([0.0, tf / 2, tf])
+    _, _, a3 = cubic_min_energy(x0, xf, tf, tt)
+    f = 0.5 * np.sum((m * (a3 - g)) ** 2, axis=1)
+    j_cubic = tf / 6 * (f[0] + 4 * f[1] + f[2]) + ci * tf
+    assert sol.cost == pytest.approx(j_cubic, rel=1e-13)
+
+
+def test_gravity_frame_mirror_ned_equals_enu() -> None:
+    # The solver is frame-agnostic: mirroring z (ENU → NED-like, gravity (0,0,+g)) mirrors
+    # the path and leaves the cost unchanged.
+    x0 = [1.0, 2.0, 3.0, 0.5, -0.5, 1.0]
+    xf = [20.0, -4.0, 15.0, 0.0, 1.0, -1.0]
+    flip = np.array([1, 1, -1, 1, 1, -1], float)
+    m, kd, ci, tf = 1.2, 0.3, 6.0, 4.0
+    s_up, g_up = states(x0, xf)
+    s_dn, g_dn = states(list(np.multiply(x0, flip)), list(np.multiply(xf, flip)))
+    up = solve(s_up, g_up, vehicle(m, kd, ci, (0.0, 0.0, -9.81)), duration_s=tf)
+    dn = solve(s_dn, g_dn, vehicle(m, kd, ci, (0.0, 0.0, 9.81)), duration_s=tf)
+    assert dn.cost == pytest.approx(up.cost, rel=1e-14)
+    t = np.linspace(0.0, tf, 11)
+    assert np.allclose(
+        sample(dn, t).position, sample(up, t).position * flip[:3], rtol=0, atol=1e-12
+    )
+    assert np.allclose(sample(dn, t).thrust, sample(up, t).thrust * flip[:3], rtol=0, atol=1e-12)
