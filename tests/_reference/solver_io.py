@@ -58,7 +58,7 @@ def sample(sol: Any, t: Sequence[float] | np.ndarray) -> Any:
     return sol.trajectory.sample(np.asarray(t, dtype=float))
 
 
-def thrust_fn(sol: Any):  # noqa: ANN201 - returns a scalar-time callable
+def thrust_fn(sol: Any):
     traj = sol.trajectory
 
     def thrust_at(t: float) -> np.ndarray:

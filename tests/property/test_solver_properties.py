@@ -67,7 +67,7 @@ def problems(draw: st.DrawFn, q: st.SearchStrategy[float] = q_any) -> dict:
     }
 
 
-def _solve(pb: dict, **kw: object):  # noqa: ANN202
+def _solve(pb: dict, **kw: object):
     start, goal = states(pb["x0"], pb["xf"])
     return solve(start, goal, vehicle(pb["m"], pb["kd"], pb["ci"], pb["g"]), **kw)
 
@@ -111,7 +111,7 @@ def test_auto_method_boundary_error_within_reported_defect(pb: dict) -> None:
     assert miss <= tol_p * math.sqrt(3) + sol.boundary_defect_m * (1 + 1e-6)
 
 
-def _cost_tolerance(pb: dict, ref) -> float:  # noqa: ANN001
+def _cost_tolerance(pb: dict, ref) -> float:
     """1e-12 relative, widened only where J itself is ill-conditioned in float64: J is
     ∫½|u|² - c·(mΔv + kdΔp) + ½|c|² tf + C_I tf (c = m g), and when those terms cancel
     (a flight that is nearly free fall) a float64 result can't be better than eps·Σ|terms|."""

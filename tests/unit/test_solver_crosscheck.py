@@ -86,7 +86,7 @@ PROBLEMS = [
 IDS = [p[0] for p in PROBLEMS]
 
 
-def _solve(p: tuple, **kw: object):  # noqa: ANN202
+def _solve(p: tuple, **kw: object):
     _, x0, xf, m, kd, ci, g, tf, w = p
     start, goal = states(x0, xf)
     kw.setdefault("duration_s", tf)
@@ -176,7 +176,7 @@ def test_free_time_is_grid_minimum(p: tuple) -> None:
 
 def test_free_time_is_grid_minimum_case2() -> None:
     p = PROBLEMS[3]
-    _, x0, xf, m, kd, ci, g, _tf, w = p
+    _, x0, xf, m, kd, ci, g, _tf, _w = p
     sol = _solve(p, duration_s=None)
     grid = np.linspace(0.8 * sol.duration_s, 1.25 * sol.duration_s, 91)
     j_grid = np.array([float(cost_mp(x0, xf, m, kd, ci, g, t, dps=30)) for t in grid])
@@ -224,7 +224,7 @@ def test_remark3_limit_binds_exactly(p: tuple, kind: str) -> None:
         pytest.skip(f"thrust limit {limit:.4g} N infeasible here: {sol.message}")
     assert sol.status == "limit_binding", sol.message
 
-    def peak(s):  # noqa: ANN001, ANN202
+    def peak(s):
         tr = s.trajectory
         return tr.max_speed()[0] if kind == "speed" else tr.max_thrust()[0]
 

@@ -125,7 +125,7 @@ def test_max_speed(case: dict) -> None:
     # is a float64 argmax, good to ~sqrt(eps) relative, hence 1e-7 of tf.
     h = 1e-3 * i["tf"]
     sharp = (
-        0 < e["t_max_speed"] - h
+        e["t_max_speed"] - h > 0
         and e["t_max_speed"] + h < i["tf"]
         and max(speed_mp(ref, e["t_max_speed"] - h), speed_mp(ref, e["t_max_speed"] + h))
         < e["max_speed"] * (1 - 1e-6)
