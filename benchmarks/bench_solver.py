@@ -76,8 +76,8 @@ def main(argv: list[str] | None = None) -> int:
 
     import ruckig
     import scipy
-
     from mavtraj.solver import BoundaryState, Vehicle, solve, solve_many
+
     from tests._reference.transcription import solve_transcription
 
     rng = np.random.default_rng(20261213)
@@ -170,7 +170,8 @@ def main(argv: list[str] | None = None) -> int:
     for what, rate in many_rates:
         per = 1e6 / rate
         lines.append(
-            f"| {what} | {rate:,.0f} solves/s ({per:.3f} µs each) | {per / t_ruckig:.3f}× | ≥ 2,000,000/s |"
+            f"| {what} | {rate:,.0f} solves/s ({per:.3f} µs each) "
+            f"| {per / t_ruckig:.3f}× | ≥ 2,000,000/s |"
         )
     lines.append(
         f"| `solve_many` free time, N = {n_free:.0e} | {rate_free:,.0f} solves/s | "
