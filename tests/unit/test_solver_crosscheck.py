@@ -154,9 +154,13 @@ def test_direct_transcription_converges_to_solver_cost(p: tuple) -> None:
     rich = (4 * res[-1].cost - res[-2].cost) / 3
     assert rich == pytest.approx(sol.cost, rel=max(1e-9, errs[-1] ** 2 * 10))
     # the QP's nodal states approach the solver's path at the same O(h²)
-    s = sample(sol, res[-1].t_nodes)
     scale = _scale(x0, xf, tf)
-    assert np.max(np.abs(res[-1].position - s.position)) <= 50 * errs[-1] * scale + 1e-9 * scale
+    perr = np.array(
+        [np.max(np.abs(r.position - sample(sol, r.t_nodes).position)) / scale for r in res]
+    )
+    prates = np.log2(perr[:-1] / perr[1:])
+    assert 1.8 <= prates[-1] <= 2.2, (perr, prates)
+    assert perr[-1] <= 1e-4
 
 
 @pytest.mark.parametrize("p", PROBLEMS[:3] + PROBLEMS[4:], ids=IDS[:3] + IDS[4:])
@@ -238,7 +242,9 @@ def test_remark3_limit_binds_exactly(p: tuple, kind: str) -> None:
     if kind == "speed":
         shorter = _solve(p, duration_s=sol.duration_s * (1 - 1e-6))
         assert peak(shorter) > limit
-        assert sol.duration_s < free.duration_s
+    # a binding limit slows the flight down: longer than the unconstrained optimum
+    assert sol.duration_s > free.duration_s
+    assert sol.cost > free.cost
 
 
 @pytest.mark.parametrize("wind", [(6.0, -3.0, 0.5), (-15.0, 0.0, 0.0), (0.0, 0.0, 0.0)])

@@ -199,7 +199,9 @@ def test_remark3_case1_shortest_duration_is_at_the_limit(vmax_key: str) -> None:
     # tf_rule_b / tf_kd_fixed are the shortest durations with peak speed <= Vmax: at them the
     # fixed-duration solve peaks at exactly Vmax (rule b with AeroDrag; fixed kd without).
     r = REMARK3[vmax_key]
-    case = CASES["case1_rule_b_stated_g9.81_CI10"]
+    # tf_kd_fixed holds kd at the value of the paper's tf = 2.6813 (case1_fixed_tf_paper's kd,
+    # 0.0813554 kg/s: verified with the mpmath reference, which peaks at Vmax to 1e-15 there)
+    case = CASES["case1_fixed_tf_paper"]
     start, goal = states(CASE1_X0, CASE1_XF)
     veh_b = vehicle(1.388, 0.0, 10.0, 9.81, aero=CASE1_AERO)
     sol_b = solve(start, goal, veh_b, duration_s=r["tf_rule_b"], method="exact")
@@ -234,7 +236,9 @@ def test_long_haul_fixed_time(case: dict) -> None:
     _assert_samples(s.thrust, a["T"], "long-haul thrust")
     # the reported defect is the closed form one (∝ e^{-Q}), here written out independently
     lh = long_haul_reference(i["x0"], i["xf"], i["m"], i["kd"], i["tf"], np.array([0.0]))
-    defect = float(np.linalg.norm(lh["defect_pf"]))
+    # the approximation misses both ends (start by lf·e^{-Q}, goal by ((m/kd)Δv + lf)·e^{-Q});
+    # the reported position defect is the larger of the two
+    defect = max(float(np.linalg.norm(lh["defect_p0"])), float(np.linalg.norm(lh["defect_pf"])))
     assert sol.boundary_defect_m == pytest.approx(defect, rel=1e-6, abs=1e-300)
     # exact vs long-haul cost: the file's own rel_err_vs_exact (all ≤ 1e-13)
     exact = solve(start, goal, veh, duration_s=i["tf"], method="exact")
