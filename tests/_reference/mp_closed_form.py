@@ -19,6 +19,7 @@ printed formulas fail in float64 are harmless (Q = 1e-12 loses ~36 of 80 digits)
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -152,7 +153,14 @@ def solve_mp(
     wind: Sequence[float] = (0.0, 0.0, 0.0),
     dps: int = DEFAULT_DPS,
 ) -> MpSolution:
-    """Optimal fixed-time solution in ``dps``-digit arithmetic; x = (p, v) as 6 floats."""
+    """Optimal fixed-time solution in ``dps``-digit arithmetic; x = (p, v) as 6 floats.
+
+    For Q = kd·tf/m < 1 the Gramian and state formulas cancel ~3·log10(1/Q) digits
+    (W11 ∝ Q³ out of O(1) terms), so that many digits are added to ``dps``.
+    """
+    q = float(kd) * float(tf) / float(m)
+    if 0.0 < q < 1.0:
+        dps += int(math.ceil(-3.0 * math.log10(q))) + 5
     with mp.workdps(dps):
         m_, kd_, tf_ = mp.mpf(float(m)), mp.mpf(float(kd)), mp.mpf(float(tf))
         g = _mpf_vec(gravity)

@@ -35,8 +35,10 @@ def log_uniform(lo: float, hi: float) -> st.SearchStrategy[float]:
     return st.floats(math.log10(lo), math.log10(hi)).map(lambda e: 10.0**e)
 
 
-coord = st.floats(-1000.0, 1000.0, allow_subnormal=False)
-vel = st.floats(-40.0, 40.0, allow_subnormal=False)
+# mm and mm/s resolution: keeps Hypothesis out of the 1e-200 m corner (flights of ~1e-22 s
+# that no vehicle flies and where only the 0-duration limit is meaningful)
+coord = st.integers(-1_000_000, 1_000_000).map(lambda k: k / 1000.0)
+vel = st.integers(-40_000, 40_000).map(lambda k: k / 1000.0)
 state6 = st.tuples(coord, coord, coord, vel, vel, vel).map(list)
 # Q values: exactly 0, the float64 trouble spots of the printed formulas (NOTES.md:
 # small Q cancellation, e^{2Q} overflow at 354.9, e^{Q} overflow at 709.8), and log-uniform.
@@ -81,9 +83,24 @@ def _scales(pb: dict, tf: float) -> tuple[float, float]:
         tf * float(max(np.linalg.norm(x0[3:]), np.linalg.norm(xf[3:]))),
     )
     pos_abs = float(np.max(np.abs(np.r_[x0[:3], xf[:3]])))
-    return 1e-9 * dist + 8 * EPS * pos_abs, 1e-9 * dist / tf + 8 * EPS * float(
-        np.max(np.abs(np.r_[x0[3:], xf[3:]]))
+    vel_abs = float(np.max(np.abs(np.r_[x0[3:], xf[3:]])))
+    # velocity: also the rounding of the positions it is solved from, spread over tf
+    return (
+        1e-9 * dist + 8 * EPS * pos_abs,
+        1e-9 * dist / tf + 8 * EPS * (vel_abs + pos_abs / tf),
     )
+
+
+def _same_state(pb: dict) -> bool:
+    """Start and goal the same hover (J(tf) = (½|mg|² + C_I)·tf: its infimum is at tf = 0)."""
+    return list(pb["x0"]) == list(pb["xf"]) and not any(pb["x0"][3:])
+
+
+def _check_degenerate(sol) -> None:
+    # start == goal, at rest: no flight, the "optimal" duration is 0 → an infeasible status, no plan
+    assert sol.status == "infeasible"
+    assert sol.trajectory is None
+    assert sol.message
 
 
 @PROFILE
@@ -159,6 +176,9 @@ def test_speed_limit_respected_at_dense_samples(pb: dict, frac: float) -> None:
     v_bc = max(np.linalg.norm(pb["x0"][3:]), np.linalg.norm(pb["xf"][3:]))
     limit = max(0.5, frac * float(v_bc) * 1.5 + 1.0)
     sol = _solve(pb, max_speed_m_s=limit)
+    if _same_state(pb):
+        _check_degenerate(sol)
+        return
     if limit < v_bc:
         assert sol.status == "infeasible"
     if sol.status == "infeasible":
@@ -179,6 +199,10 @@ def test_speed_limit_respected_at_dense_samples(pb: dict, frac: float) -> None:
 @given(pb=problems(), frac=st.floats(0.5, 1.2))
 def test_thrust_limit_respected_at_dense_samples(pb: dict, frac: float) -> None:
     free = _solve(pb)
+    if _same_state(pb):
+        _check_degenerate(free)
+        return
+    assert free.status == "ok", free.message
     limit = frac * free.trajectory.max_thrust()[0]
     sol = _solve(pb, max_thrust_n=limit)
     if sol.status == "infeasible":
@@ -196,7 +220,10 @@ def test_thrust_limit_respected_at_dense_samples(pb: dict, frac: float) -> None:
 @given(pb=problems(q=st.one_of(st.just(0.0), log_uniform(1e-9, 400.0))))
 def test_free_time_is_local_minimum(pb: dict) -> None:
     sol = _solve(pb, method="exact")
-    assert sol.status == "ok"
+    if _same_state(pb):
+        _check_degenerate(sol)
+        return
+    assert sol.status == "ok", sol.message
     tf = sol.duration_s
     args = (pb["x0"], pb["xf"], pb["m"], pb["kd"], pb["ci"], pb["g"])
     j0 = cost_mp(*args, tf, dps=40)
