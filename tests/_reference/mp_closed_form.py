@@ -160,7 +160,7 @@ def solve_mp(
     """
     q = float(kd) * float(tf) / float(m)
     if 0.0 < q < 1.0:
-        dps += int(math.ceil(-3.0 * math.log10(q))) + 5
+        dps += math.ceil(-3.0 * math.log10(q)) + 5
     with mp.workdps(dps):
         m_, kd_, tf_ = mp.mpf(float(m)), mp.mpf(float(kd)), mp.mpf(float(tf))
         g = _mpf_vec(gravity)

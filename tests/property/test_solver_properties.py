@@ -237,9 +237,14 @@ def test_free_time_is_local_minimum(pb: dict) -> None:
 
 
 @settings(PROFILE, max_examples=40)
-@given(rows=st.lists(problems(), min_size=1, max_size=12), free=st.booleans())
+@given(
+    rows=st.lists(problems().filter(lambda pb: not _same_state(pb)), min_size=1, max_size=12),
+    free=st.booleans(),
+)
 def test_solve_many_agrees_with_solve(rows: list, free: bool) -> None:
-    # one vehicle per batch: take the first row's vehicle, each row keeps its own states/tf
+    # one vehicle per batch: take the first row's vehicle, each row keeps its own states/tf.
+    # Compared with the exact single solve: "auto" may pick the long-haul approximation,
+    # whose (reported) error the batch need not share (see test_auto_* in the cross-checks).
     pb0 = rows[0]
     veh = vehicle(pb0["m"], pb0["kd"], pb0["ci"], pb0["g"])
     starts = np.array([r["x0"] for r in rows], float)
@@ -249,7 +254,9 @@ def test_solve_many_agrees_with_solve(rows: list, free: bool) -> None:
     assert np.shape(batch.cost) == (len(rows),)
     for k, r in enumerate(rows):
         st_, gl = states(r["x0"], r["xf"])
-        one = solve(st_, gl, veh, duration_s=None if free else r["tf"])
-        # same maths, different vectorisation: costs to 1e-12, free durations to 1e-10
+        one = solve(st_, gl, veh, duration_s=None if free else r["tf"], method="exact")
+        # same maths, different vectorisation: costs to 1e-12. Free durations to 1e-8: J is
+        # flat at the optimum, so root solvers stopping at slightly different |H| leave tf
+        # different by ~|H|/J'' (seen: 1.5e-10 at Q ≈ 830) with no visible effect on J.
         assert batch.cost[k] == pytest.approx(one.cost, rel=1e-12)
-        assert batch.duration_s[k] == pytest.approx(one.duration_s, rel=1e-10 if free else 0)
+        assert batch.duration_s[k] == pytest.approx(one.duration_s, rel=1e-8 if free else 0)

@@ -315,3 +315,42 @@ def test_gravity_frame_mirror_ned_equals_enu() -> None:
         sample(dn, t).position, sample(up, t).position * flip[:3], rtol=0, atol=1e-12
     )
     assert np.allclose(sample(dn, t).thrust, sample(up, t).thrust * flip[:3], rtol=0, atol=1e-12)
+
+
+# --- findings: small flights at high drag, degenerate rows in a batch -----------------------
+
+
+@pytest.mark.parametrize("free", [True, False])
+def test_auto_method_meets_relative_boundary_tolerance_on_small_flight(free: bool) -> None:
+    # A 0.4 mm hop at Q ≈ 12.7 (m = 1 kg, kd = 354 kg/s): the long-haul defect is
+    # 2.75e-9 m, below an absolute 1e-6 m tolerance but 7e-6 of the flight's size. The
+    # issue asks for boundary conditions within 1e-9 of the distance and cost to ~1e-12:
+    # "auto" must then pick the exact method (or the defect tolerance must be relative).
+    x0 = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    xf = [0.0, 0.0, 0.0, 0.0, 0.0, 0.297]
+    m, kd, ci, g = 1.0, 354.0, 0.0, (0.0, 0.0, -9.81)
+    start, goal = states(x0, xf)
+    veh = vehicle(m, kd, ci, g)
+    tf = 0.03592260228923104  # the exact free-time optimum (mpmath: H(tf) = 0)
+    sol = solve(start, goal, veh) if free else solve(start, goal, veh, duration_s=tf)
+    exact = solve(start, goal, veh, duration_s=None if free else tf, method="exact")
+    jmp = float(cost_mp(x0, xf, m, kd, ci, g, sol.duration_s, dps=50))
+    assert sol.cost == pytest.approx(jmp, rel=1e-12), (sol.method, sol.boundary_defect_m)
+    assert sol.cost == pytest.approx(exact.cost, rel=1e-12)
+    path = sample(exact, np.linspace(0, exact.duration_s, 201)).position
+    size = float(np.max(np.abs(path - path[0])))  # the flight's extent, ~4e-4 m
+    assert sol.boundary_defect_m <= 1e-9 * size
+
+
+def test_solve_many_with_a_degenerate_row_does_not_raise() -> None:
+    # a batch row with start == goal at rest has no flight (optimal duration 0); the
+    # other rows must still be solved, and no RuntimeWarning must escape (filterwarnings=error)
+    m, kd, ci, g = 1.0, 0.2, 5.0, (0.0, 0.0, -9.81)
+    starts = np.array([[0.0] * 6, [0.0, 0.0, 0.0, 1.0, 0.0, 0.0]])
+    goals = np.array([[0.0] * 6, [10.0, 0.0, 2.0, 0.0, 0.0, 0.0]])
+    veh = vehicle(m, kd, ci, g)
+    batch = solver.solve_many(starts, goals, veh, duration_s=None)
+    start, goal = states(list(starts[1]), list(goals[1]))
+    one = solve(start, goal, veh, method="exact")
+    assert batch.cost[1] == pytest.approx(one.cost, rel=1e-12)
+    assert batch.duration_s[1] == pytest.approx(one.duration_s, rel=1e-10)
