@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from tests._reference.mp_closed_form import cost_mp, solve_mp
@@ -53,8 +53,14 @@ gravity = st.one_of(
 )
 
 
+wind = st.one_of(
+    st.just((0.0, 0.0, 0.0)),
+    st.tuples(*(st.integers(-20_000, 20_000).map(lambda k: k / 1000.0),) * 3),
+)
+
+
 @st.composite
-def problems(draw: st.DrawFn, q: st.SearchStrategy[float] = q_any) -> dict:
+def problems(draw: st.DrawFn, q: st.SearchStrategy[float] = q_any, windy: bool = False) -> dict:
     m = draw(log_uniform(0.1, 1000.0))
     tf = draw(log_uniform(0.05, 500.0))
     qv = draw(q)
@@ -66,12 +72,14 @@ def problems(draw: st.DrawFn, q: st.SearchStrategy[float] = q_any) -> dict:
         "ci": draw(st.floats(0.0, 100.0)),
         "g": draw(gravity),
         "tf": tf,
+        "w": draw(wind) if windy else (0.0, 0.0, 0.0),
     }
 
 
 def _solve(pb: dict, **kw: object):
     start, goal = states(pb["x0"], pb["xf"])
-    return solve(start, goal, vehicle(pb["m"], pb["kd"], pb["ci"], pb["g"]), **kw)
+    veh = vehicle(pb["m"], pb["kd"], pb["ci"], pb["g"], wind=pb["w"])
+    return solve(start, goal, veh, **kw)
 
 
 def _scales(pb: dict, tf: float) -> tuple[float, float]:
@@ -94,6 +102,19 @@ def _scales(pb: dict, tf: float) -> tuple[float, float]:
 def _same_state(pb: dict) -> bool:
     """Start and goal the same hover (J(tf) = (½|mg|² + C_I)·tf: its infimum is at tf = 0)."""
     return list(pb["x0"]) == list(pb["xf"]) and not any(pb["x0"][3:])
+
+
+def _no_time_pressure(pb: dict) -> bool:
+    """C_I = 0 and m g + kd w = 0: every longer flight is cheaper, no finite optimum."""
+    c = np.asarray(pb["g"]) * pb["m"] + pb["kd"] * np.asarray(pb["w"])
+    return pb["ci"] == 0.0 and not np.any(c)
+
+
+def _check_no_optimum(sol) -> bool:
+    """True (after checking the status) when the free-time problem has no finite optimum."""
+    if sol.status == "infeasible" and sol.trajectory is None and sol.message:
+        return True
+    raise AssertionError(f"expected infeasible (no finite optimum), got {sol.status}")
 
 
 def _check_degenerate(sol) -> None:
@@ -122,6 +143,7 @@ def test_boundary_conditions_met(pb: dict) -> None:
 @given(pb=problems())
 def test_auto_method_boundary_error_within_reported_defect(pb: dict) -> None:
     sol = _solve(pb, duration_s=pb["tf"])
+    event(f"auto picked {sol.method}")
     s = sample(sol, [pb["tf"]])
     tol_p, _ = _scales(pb, pb["tf"])
     miss = float(np.linalg.norm(s.position[0] - np.asarray(pb["xf"][:3])))
@@ -134,7 +156,7 @@ def _cost_tolerance(pb: dict, ref) -> float:
     (a flight that is nearly free fall) a float64 result can't be better than eps·Σ|terms|."""
     j = abs(float(ref.cost))
     m, kd, tf = pb["m"], pb["kd"], pb["tf"]
-    c = np.asarray(pb["g"]) * m
+    c = np.asarray(pb["g"]) * m + kd * np.asarray(pb["w"])
     dp = np.subtract(pb["xf"][:3], pb["x0"][:3])
     dv = np.subtract(pb["xf"][3:], pb["x0"][3:])
     terms = (
@@ -147,10 +169,12 @@ def _cost_tolerance(pb: dict, ref) -> float:
 
 
 @PROFILE
-@given(pb=problems())
+@given(pb=problems(windy=True))
 def test_cost_matches_mpmath_closed_form(pb: dict) -> None:
     sol = _solve(pb, duration_s=pb["tf"], method="exact")
-    ref = solve_mp(pb["x0"], pb["xf"], pb["m"], pb["kd"], pb["ci"], pb["g"], pb["tf"], dps=60)
+    ref = solve_mp(
+        pb["x0"], pb["xf"], pb["m"], pb["kd"], pb["ci"], pb["g"], pb["tf"], wind=pb["w"], dps=60
+    )
     assert sol.cost == pytest.approx(float(ref.cost), rel=_cost_tolerance(pb, ref))
 
 
@@ -171,11 +195,12 @@ def test_samples_match_mpmath_at_extreme_q(pb: dict) -> None:
 
 
 @PROFILE
-@given(pb=problems(), frac=st.floats(0.3, 1.5))
+@given(pb=problems(windy=True), frac=st.floats(0.3, 1.5))
 def test_speed_limit_respected_at_dense_samples(pb: dict, frac: float) -> None:
     v_bc = max(np.linalg.norm(pb["x0"][3:]), np.linalg.norm(pb["xf"][3:]))
     limit = max(0.5, frac * float(v_bc) * 1.5 + 1.0)
     sol = _solve(pb, max_speed_m_s=limit)
+    event(f"speed limit: {sol.status}")
     if _same_state(pb):
         _check_degenerate(sol)
         return
@@ -196,15 +221,18 @@ def test_speed_limit_respected_at_dense_samples(pb: dict, frac: float) -> None:
 
 
 @PROFILE
-@given(pb=problems(), frac=st.floats(0.5, 1.2))
+@given(pb=problems(windy=True), frac=st.floats(0.5, 1.2))
 def test_thrust_limit_respected_at_dense_samples(pb: dict, frac: float) -> None:
     free = _solve(pb)
     if _same_state(pb):
         _check_degenerate(free)
         return
+    if _no_time_pressure(pb) and _check_no_optimum(free):
+        return
     assert free.status == "ok", free.message
     limit = frac * free.trajectory.max_thrust()[0]
     sol = _solve(pb, max_thrust_n=limit)
+    event(f"thrust limit: {sol.status}")
     if sol.status == "infeasible":
         assert sol.trajectory is None
         assert sol.message
@@ -217,28 +245,34 @@ def test_thrust_limit_respected_at_dense_samples(pb: dict, frac: float) -> None:
 
 
 @PROFILE
-@given(pb=problems(q=st.one_of(st.just(0.0), log_uniform(1e-9, 400.0))))
+@given(pb=problems(q=st.one_of(st.just(0.0), log_uniform(1e-9, 400.0)), windy=True))
 def test_free_time_is_local_minimum(pb: dict) -> None:
     sol = _solve(pb, method="exact")
     if _same_state(pb):
         _check_degenerate(sol)
         return
+    if _no_time_pressure(pb) and _check_no_optimum(sol):
+        return
     assert sol.status == "ok", sol.message
     tf = sol.duration_s
     args = (pb["x0"], pb["xf"], pb["m"], pb["kd"], pb["ci"], pb["g"])
-    j0 = cost_mp(*args, tf, dps=40)
+    j0 = cost_mp(*args, tf, wind=pb["w"], dps=40)
     for f in (1 - 1e-4, 1 + 1e-4):
         # mpmath values carry no rounding noise; a relative slack of 1e-15 only covers the
         # conversion of the final comparison
-        assert cost_mp(*args, tf * f, dps=40) >= j0 * (1 - 1e-15)
+        assert cost_mp(*args, tf * f, wind=pb["w"], dps=40) >= j0 * (1 - 1e-15)
     assert sol.cost == pytest.approx(
-        float(j0), rel=_cost_tolerance(pb, solve_mp(*args, tf, dps=40))
+        float(j0), rel=_cost_tolerance(pb, solve_mp(*args, tf, wind=pb["w"], dps=40))
     )
 
 
 @settings(PROFILE, max_examples=40)
 @given(
-    rows=st.lists(problems().filter(lambda pb: not _same_state(pb)), min_size=1, max_size=12),
+    rows=st.lists(
+        problems().filter(lambda pb: not (_same_state(pb) or _no_time_pressure(pb))),
+        min_size=1,
+        max_size=12,
+    ),
     free=st.booleans(),
 )
 def test_solve_many_agrees_with_solve(rows: list, free: bool) -> None:
@@ -260,3 +294,24 @@ def test_solve_many_agrees_with_solve(rows: list, free: bool) -> None:
         # different by ~|H|/J'' (seen: 1.5e-10 at Q ≈ 830) with no visible effect on J.
         assert batch.cost[k] == pytest.approx(one.cost, rel=1e-12)
         assert batch.duration_s[k] == pytest.approx(one.duration_s, rel=1e-8 if free else 0)
+
+
+@PROFILE
+@given(
+    pb=problems(q=st.just(0.0)),
+    cd=st.floats(0.05, 1.5),
+    length=log_uniform(0.05, 20.0),
+    rho=st.floats(0.3, 1.3),
+)
+def test_aero_rule_fixed_duration_matches_mpmath(
+    pb: dict, cd: float, length: float, rho: float
+) -> None:
+    # the paper's rule: kd = ½ C_D ρ (π l²/4) · |pf - p0| / tf, here at a given duration
+    start, goal = states(pb["x0"], pb["xf"])
+    veh = vehicle(pb["m"], 0.0, pb["ci"], pb["g"], aero=(cd, length, rho))
+    sol = solve(start, goal, veh, duration_s=pb["tf"], method="exact")
+    dist = math.dist(pb["x0"][:3], pb["xf"][:3])
+    kd = 0.5 * cd * rho * math.pi * length**2 / 4 * dist / pb["tf"]
+    assert sol.drag_kg_s == pytest.approx(kd, rel=1e-14, abs=1e-300)
+    ref = solve_mp(pb["x0"], pb["xf"], pb["m"], kd, pb["ci"], pb["g"], pb["tf"], dps=60)
+    assert sol.cost == pytest.approx(float(ref.cost), rel=_cost_tolerance({**pb, "kd": kd}, ref))

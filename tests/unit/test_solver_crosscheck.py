@@ -354,3 +354,23 @@ def test_solve_many_with_a_degenerate_row_does_not_raise() -> None:
     one = solve(start, goal, veh, method="exact")
     assert batch.cost[1] == pytest.approx(one.cost, rel=1e-12)
     assert batch.duration_s[1] == pytest.approx(one.duration_s, rel=1e-10)
+
+
+def test_zero_gravity_zero_time_weight_with_wind_has_finite_optimum() -> None:
+    # g = 0 and C_I = 0, but drag on a 3 m/s wind makes holding still cost ½|kd w|² per
+    # second, so J(tf) has a finite minimum (mpmath: J(5 s) = 5.90, J(10 s) = 5.81,
+    # J(20 s) = 15.8). Valid input: must not raise, and must find that minimum.
+    x0 = [0.0] * 6
+    xf = [10.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    m, kd, ci, g, w = 1.0, 0.5, 0.0, (0.0, 0.0, 0.0), (3.0, 0.0, 0.0)
+    start, goal = states(x0, xf)
+    sol = solve(start, goal, vehicle(m, kd, ci, g, wind=w))
+    assert sol.status == "ok", sol.message
+    grid = np.linspace(2.0, 20.0, 181)
+    j_grid = np.array([float(cost_mp(x0, xf, m, kd, ci, g, t, wind=w, dps=30)) for t in grid])
+    assert abs(sol.duration_s - grid[np.argmin(j_grid)]) <= grid[1] - grid[0]
+    j_opt = float(cost_mp(x0, xf, m, kd, ci, g, sol.duration_s, wind=w, dps=30))
+    assert j_opt <= j_grid.min() * (1 + 1e-14)
+    assert sol.cost == pytest.approx(j_opt, rel=1e-11)
+    batch = solver.solve_many(np.array([x0]), np.array([xf]), vehicle(m, kd, ci, g, wind=w))
+    assert batch.duration_s[0] == pytest.approx(sol.duration_s, rel=1e-8)
