@@ -85,7 +85,9 @@ def _as_states(name: str, a: ArrayLike) -> FloatArray:
     bad = ~np.isfinite(arr)
     if bad.any():
         r, c = np.argwhere(bad)[0]
-        raise InvalidInputError(f"solve_many.{name}[{r}, {c}] must be finite, got {arr[r, c]!r}")
+        raise InvalidInputError(
+            f"solve_many.{name}[{r}, {c}] must be finite, got {float(arr[r, c])!r}"
+        )
     return arr
 
 
@@ -124,7 +126,7 @@ def solve_many(
         if bad.any():
             i = int(np.argmax(bad))
             raise InvalidInputError(
-                f"solve_many.duration_s[{i}] must be finite and > 0, got {tf[i]!r}"
+                f"solve_many.duration_s[{i}] must be finite and > 0, got {float(tf[i])!r}"
             )
         ok = np.ones(n, dtype=bool)
     kd = _kd_v(vehicle, dist, tf)

@@ -172,7 +172,7 @@ class Trajectory:
         lo = float(arr.min())
         hi = float(arr.max())
         if not (math.isfinite(lo) and math.isfinite(hi)):
-            bad = arr[~np.isfinite(arr)][0]
+            bad = float(arr[~np.isfinite(arr)][0])
             raise InvalidInputError(f"sample times must be finite, got {bad!r}")
         if lo < 0.0 or hi > self.duration_s:
             return np.clip(arr, 0.0, self.duration_s)
