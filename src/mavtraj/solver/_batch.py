@@ -130,9 +130,10 @@ def solve_many(
             )
         ok = np.ones(n, dtype=bool)
     kd = _kd_v(vehicle, dist, tf)
-    cost = np.empty(n)
-    for s in range(0, n, _CHUNK):
-        sl = slice(s, s + _CHUNK)
+    cost = np.full(n, np.nan)
+    solvable = np.flatnonzero(ok)
+    for s in range(0, solvable.shape[0], _CHUNK):
+        sl = solvable[s : s + _CHUNK]
         ju, _ = _exact_v(x0[sl], xf[sl], m, kd[sl], tf[sl])
         ge = np.asarray(vehicle.gravity_m_s2) + (kd[sl] / m)[:, None] * np.asarray(vehicle.wind_m_s)
         bnd = -m * np.einsum("ij,ij->i", ge, m * dv[sl] + kd[sl, None] * dp[sl])
@@ -174,11 +175,18 @@ def _free_time_v(
             "give duration_s"
         )
     n = x0.shape[0]
-    tf = np.empty(n)
-    ok = np.empty(n, dtype=bool)
-    for s in range(0, n, _CHUNK):
-        sl = slice(s, s + _CHUNK)
-        tf[sl], ok[sl] = _root_chunk(x0[sl], xf[sl], m, kd, c)
+    tf = np.full(n, np.nan)
+    ok = np.zeros(n, dtype=bool)
+    # Rows with start == goal at rest have nothing to fly (the optimum is tf -> 0): they are
+    # reported as not converged, with NaN duration and cost, like solve()'s "infeasible".
+    live = np.flatnonzero(~((dist == 0.0) & ~x0[:, 3:].any(axis=1) & ~xf[:, 3:].any(axis=1)))
+    for s in range(0, live.shape[0], _CHUNK):
+        rows = live[s : s + _CHUNK]
+        # Floating-point warnings from rows that fail to bracket are not lost: those rows
+        # come back with converged = False.
+        with np.errstate(all="ignore"):
+            tf[rows], ok[rows] = _root_chunk(x0[rows], xf[rows], m, kd, c)
+    tf[~ok] = np.nan
     return tf, ok
 
 

@@ -33,6 +33,8 @@ Status = Literal["ok", "limit_binding", "infeasible"]
 LONG_HAUL_MIN_Q = 3.0
 #: Default bound on the long-haul boundary defect for ``method="auto"`` [m] (and [m/s]).
 LONG_HAUL_TOL_M = 1e-6
+#: ``method="auto"`` also wants the defect within this fraction of the flight's size.
+LONG_HAUL_REL_TOL = 1e-9
 #: Poly-basis order: terms until q^k/k! falls below this (relative to the leading terms).
 _POLY_TRUNC = 1e-18
 #: Relative tolerance of the free-time and limit searches on the duration.
@@ -485,13 +487,15 @@ class _Case:
     def drag_free_guess(self) -> float:
         """Root of the kd = 0 optimality quartic c T^4 - 2m^2 S2 T^2 + 12 m^2 S1 T - 18 m^2 S0."""
         m2 = self.m * self.m
-        c = self.hover_rate(self.g)
+        c = self.hover_rate(self.geff(self.veh.drag_kg_s))
         s0 = s1 = s2 = 0.0
         for i in range(3):
             d, a, b = self.dp[i], self.v0[i], self.vf[i]
             s0 += d * d
             s1 += d * (a + b)
             s2 += a * a + a * b + b * b
+        if c <= 0.0:  # no gravity, no time weight: any positive start will do
+            return max(math.sqrt(s0) / max(math.sqrt(s2), 1.0), 1.0)
         t = max((18.0 * m2 * s0 / c) ** 0.25, math.sqrt(2.0 * m2 * s2 / c), 1e-6)
         for _ in range(30):
             f = c * t**4 - 2.0 * m2 * s2 * t * t + 12.0 * m2 * s1 * t - 18.0 * m2 * s0
@@ -861,8 +865,27 @@ def _long_haul_ok(case: _Case, problem: Problem, tf: float) -> bool:
     kd = case.kd(tf)
     if kd <= 0.0 or kd * tf / case.m < LONG_HAUL_MIN_Q:
         return False
-    _, _, dm, dms, *_ = case.long_haul(tf)
-    return dm <= problem.long_haul_tol_m and dms <= problem.long_haul_tol_m
+    cost, kd, dm, dms, ge, lf, k1 = case.long_haul(tf)
+    if dm > problem.long_haul_tol_m or dms > problem.long_haul_tol_m:
+        return False
+    # Relative checks too, so that a tiny hop at high drag is not flown on the approximation:
+    # the defect within LONG_HAUL_REL_TOL of the flight's size, and eq. (26)'s dropped
+    # exp(-Q) terms (its gap to the exact integral of its own thrust) within
+    # LONG_HAUL_REL_TOL**(4/3) ~ 1e-12 of the cost.
+    v_scale = max(math.hypot(*case.v0), math.hypot(*case.vf))
+    size = max(case.dist, v_scale * tf)
+    if dm > LONG_HAUL_REL_TOL * size or dms * tf > LONG_HAUL_REL_TOL * size:
+        return False
+    m = case.m
+    alpha = kd / m
+    q = alpha * tf
+    gea = np.array(ge)
+    t0 = kd * k1 - m * gea
+    t1 = -2.0 * kd * alpha * lf
+    e = math.exp(-q)
+    # integral(1/2|T|^2) minus its eq.-(26) form: f1(Q) = (1 - E)/Q, f1(2Q) = (1 - E^2)/(2Q)
+    gap = 0.5 * tf * abs(2.0 * float(t0 @ t1) * e / q + float(t1 @ t1) * e * e / (2.0 * q))
+    return gap <= LONG_HAUL_REL_TOL ** (4.0 / 3.0) * abs(cost)
 
 
 def _choose_method(case: _Case, problem: Problem, tf: float) -> Literal["exact", "long_haul"]:
