@@ -885,7 +885,7 @@ def _long_haul_ok(case: _Case, problem: Problem, tf: float) -> bool:
     e = math.exp(-q)
     # integral(1/2|T|^2) minus its eq.-(26) form: f1(Q) = (1 - E)/Q, f1(2Q) = (1 - E^2)/(2Q)
     gap = 0.5 * tf * abs(2.0 * float(t0 @ t1) * e / q + float(t1 @ t1) * e * e / (2.0 * q))
-    return gap <= LONG_HAUL_REL_TOL ** (4.0 / 3.0) * abs(cost)
+    return bool(gap <= LONG_HAUL_REL_TOL ** (4.0 / 3.0) * abs(cost))
 
 
 def _choose_method(case: _Case, problem: Problem, tf: float) -> Literal["exact", "long_haul"]:
