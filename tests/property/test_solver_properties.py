@@ -1,0 +1,317 @@
+"""Hypothesis properties of mavtraj.solver over random 3-D problems.
+
+Random start/goal states, masses 0.1-1000 kg, drag from exactly 0 to Q = kd·tf/m = 800,
+durations, gravity vectors, time weights. Deterministic (derandomize=True, no database) so
+failures reproduce; every failing example is printed by Hypothesis as pasteable input.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, event, given, settings
+from hypothesis import strategies as st
+
+from tests._reference.mp_closed_form import cost_mp, solve_mp
+from tests._reference.solver_io import sample, states, vehicle
+
+solver = pytest.importorskip("mavtraj.solver")
+solve = solver.solve
+solve_many = solver.solve_many
+
+PROFILE = settings(
+    derandomize=True,
+    database=None,
+    deadline=None,
+    max_examples=150,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+EPS = np.finfo(float).eps
+
+
+def log_uniform(lo: float, hi: float) -> st.SearchStrategy[float]:
+    return st.floats(math.log10(lo), math.log10(hi)).map(lambda e: 10.0**e)
+
+
+# mm and mm/s resolution: keeps Hypothesis out of the 1e-200 m corner (flights of ~1e-22 s
+# that no vehicle flies and where only the 0-duration limit is meaningful)
+coord = st.integers(-1_000_000, 1_000_000).map(lambda k: k / 1000.0)
+vel = st.integers(-40_000, 40_000).map(lambda k: k / 1000.0)
+state6 = st.tuples(coord, coord, coord, vel, vel, vel).map(list)
+# Q values: exactly 0, the float64 trouble spots of the printed formulas (NOTES.md:
+# small Q cancellation, e^{2Q} overflow at 354.9, e^{Q} overflow at 709.8), and log-uniform.
+q_special = st.sampled_from(
+    [0.0, 1e-12, 1e-8, 1e-4, 0.5, 3.0, 5.0, 50.0, 354.0, 356.0, 709.0, 711.0, 800.0]
+)
+q_any = st.one_of(q_special, log_uniform(1e-12, 800.0))
+gravity = st.one_of(
+    st.just((0.0, 0.0, -9.81)),
+    st.just((0.0, 0.0, 9.81)),
+    st.tuples(*(st.floats(-12.0, 12.0),) * 3),
+)
+
+
+wind = st.one_of(
+    st.just((0.0, 0.0, 0.0)),
+    st.tuples(*(st.integers(-20_000, 20_000).map(lambda k: k / 1000.0),) * 3),
+)
+
+
+@st.composite
+def problems(draw: st.DrawFn, q: st.SearchStrategy[float] = q_any, windy: bool = False) -> dict:
+    m = draw(log_uniform(0.1, 1000.0))
+    tf = draw(log_uniform(0.05, 500.0))
+    qv = draw(q)
+    return {
+        "x0": draw(state6),
+        "xf": draw(state6),
+        "m": m,
+        "kd": qv * m / tf,
+        "ci": draw(st.floats(0.0, 100.0)),
+        "g": draw(gravity),
+        "tf": tf,
+        "w": draw(wind) if windy else (0.0, 0.0, 0.0),
+    }
+
+
+def _solve(pb: dict, **kw: object):
+    start, goal = states(pb["x0"], pb["xf"])
+    veh = vehicle(pb["m"], pb["kd"], pb["ci"], pb["g"], wind=pb["w"])
+    return solve(start, goal, veh, **kw)
+
+
+def _scales(pb: dict, tf: float) -> tuple[float, float]:
+    """(position, velocity) error scales: the flight's distance scale, plus float64 rounding
+    of the absolute coordinates (a 1e3 m coordinate carries ~1e-13 m of representation error)."""
+    x0, xf = np.asarray(pb["x0"]), np.asarray(pb["xf"])
+    dist = max(
+        float(np.linalg.norm(xf[:3] - x0[:3])),
+        tf * float(max(np.linalg.norm(x0[3:]), np.linalg.norm(xf[3:]))),
+    )
+    pos_abs = float(np.max(np.abs(np.r_[x0[:3], xf[:3]])))
+    vel_abs = float(np.max(np.abs(np.r_[x0[3:], xf[3:]])))
+    # velocity: also the rounding of the positions it is solved from, spread over tf
+    return (
+        1e-9 * dist + 8 * EPS * pos_abs,
+        1e-9 * dist / tf + 8 * EPS * (vel_abs + pos_abs / tf),
+    )
+
+
+def _same_state(pb: dict) -> bool:
+    """Start and goal the same hover (J(tf) = (½|mg|² + C_I)·tf: its infimum is at tf = 0)."""
+    return list(pb["x0"]) == list(pb["xf"]) and not any(pb["x0"][3:])
+
+
+def _no_time_pressure(pb: dict) -> bool:
+    """C_I = 0 and m g + kd w = 0: every longer flight is cheaper, no finite optimum."""
+    c = np.asarray(pb["g"]) * pb["m"] + pb["kd"] * np.asarray(pb["w"])
+    return pb["ci"] == 0.0 and not np.any(c)
+
+
+def _check_no_optimum(sol) -> bool:
+    """True (after checking the status) when the free-time problem has no finite optimum."""
+    if sol.status == "infeasible" and sol.trajectory is None and sol.message:
+        return True
+    raise AssertionError(f"expected infeasible (no finite optimum), got {sol.status}")
+
+
+def _check_degenerate(sol) -> None:
+    # start == goal, at rest: no flight, the "optimal" duration is 0 → an infeasible status, no plan
+    assert sol.status == "infeasible"
+    assert sol.trajectory is None
+    assert sol.message
+
+
+@PROFILE
+@given(pb=problems())
+def test_boundary_conditions_met(pb: dict) -> None:
+    sol = _solve(pb, duration_s=pb["tf"], method="exact")
+    assert sol.status == "ok"
+    s = sample(sol, [0.0, pb["tf"]])
+    tol_p, tol_v = _scales(pb, pb["tf"])
+    x0, xf = np.asarray(pb["x0"]), np.asarray(pb["xf"])
+    assert np.max(np.abs(s.position[0] - x0[:3])) <= tol_p
+    assert np.max(np.abs(s.velocity[0] - x0[3:])) <= tol_v
+    assert np.max(np.abs(s.position[1] - xf[:3])) <= tol_p
+    assert np.max(np.abs(s.velocity[1] - xf[3:])) <= tol_v
+    assert np.all(np.isfinite(sample(sol, np.linspace(0, pb["tf"], 33)).thrust))
+
+
+@PROFILE
+@given(pb=problems())
+def test_auto_method_boundary_error_within_reported_defect(pb: dict) -> None:
+    sol = _solve(pb, duration_s=pb["tf"])
+    event(f"auto picked {sol.method}")
+    s = sample(sol, [pb["tf"]])
+    tol_p, _ = _scales(pb, pb["tf"])
+    miss = float(np.linalg.norm(s.position[0] - np.asarray(pb["xf"][:3])))
+    assert miss <= tol_p * math.sqrt(3) + sol.boundary_defect_m * (1 + 1e-6)
+
+
+def _cost_tolerance(pb: dict, ref) -> float:
+    """1e-12 relative, widened only where J itself is ill-conditioned in float64: J is
+    ∫½|u|² - c·(mΔv + kdΔp) + ½|c|² tf + C_I tf (c = m g), and when those terms cancel
+    (a flight that is nearly free fall) a float64 result can't be better than eps·Σ|terms|."""
+    j = abs(float(ref.cost))
+    m, kd, tf = pb["m"], pb["kd"], pb["tf"]
+    c = np.asarray(pb["g"]) * m + kd * np.asarray(pb["w"])
+    dp = np.subtract(pb["xf"][:3], pb["x0"][:3])
+    dv = np.subtract(pb["xf"][3:], pb["x0"][3:])
+    terms = (
+        sum(abs(float(ax.energy)) for ax in ref.axes)
+        + float(np.sum(np.abs(c * (m * dv + kd * dp))))
+        + 0.5 * float(c @ c) * tf
+        + pb["ci"] * tf
+    )
+    return max(1e-12, 64 * EPS * terms / j)
+
+
+@PROFILE
+@given(pb=problems(windy=True))
+def test_cost_matches_mpmath_closed_form(pb: dict) -> None:
+    sol = _solve(pb, duration_s=pb["tf"], method="exact")
+    ref = solve_mp(
+        pb["x0"], pb["xf"], pb["m"], pb["kd"], pb["ci"], pb["g"], pb["tf"], wind=pb["w"], dps=60
+    )
+    assert sol.cost == pytest.approx(float(ref.cost), rel=_cost_tolerance(pb, ref))
+
+
+@PROFILE
+@given(pb=problems(q=q_special))
+def test_samples_match_mpmath_at_extreme_q(pb: dict) -> None:
+    sol = _solve(pb, duration_s=pb["tf"], method="exact")
+    ref = solve_mp(pb["x0"], pb["xf"], pb["m"], pb["kd"], pb["ci"], pb["g"], pb["tf"], dps=60)
+    ts = [0.13 * pb["tf"], 0.5 * pb["tf"], 0.91 * pb["tf"]]
+    s = sample(sol, ts)
+    tol_p, tol_v = _scales(pb, pb["tf"])
+    for k, t in enumerate(ts):
+        r = ref.sample_float(t)
+        assert np.max(np.abs(s.position[k] - r["p"])) <= tol_p
+        assert np.max(np.abs(s.velocity[k] - r["v"])) <= tol_v
+        tscale = max(float(np.max(np.abs(r["T"]))), pb["m"] * float(np.max(np.abs(pb["g"]))))
+        assert np.max(np.abs(s.thrust[k] - r["T"])) <= 1e-9 * tscale + 1e-9 * pb["m"] * tol_v
+
+
+@PROFILE
+@given(pb=problems(windy=True), frac=st.floats(0.3, 1.5))
+def test_speed_limit_respected_at_dense_samples(pb: dict, frac: float) -> None:
+    v_bc = max(np.linalg.norm(pb["x0"][3:]), np.linalg.norm(pb["xf"][3:]))
+    limit = max(0.5, frac * float(v_bc) * 1.5 + 1.0)
+    sol = _solve(pb, max_speed_m_s=limit)
+    event(f"speed limit: {sol.status}")
+    if _same_state(pb):
+        _check_degenerate(sol)
+        return
+    if limit < v_bc:
+        assert sol.status == "infeasible"
+    if sol.status == "infeasible":
+        assert sol.trajectory is None
+        assert sol.message
+        return
+    t = np.linspace(0.0, sol.duration_s, 4001)
+    speed = np.linalg.norm(sample(sol, t).velocity, axis=1)
+    # tiny tolerance: the limit may be hit exactly at a peak (binding case), 1e-9 relative
+    assert speed.max() <= limit * (1 + 1e-9)
+    assert sol.trajectory.max_speed()[0] <= limit * (1 + 1e-9)
+    if sol.status == "ok":  # non-binding: it is the unconstrained optimum
+        free = _solve(pb)
+        assert sol.duration_s == pytest.approx(free.duration_s, rel=1e-9)
+
+
+@PROFILE
+@given(pb=problems(windy=True), frac=st.floats(0.5, 1.2))
+def test_thrust_limit_respected_at_dense_samples(pb: dict, frac: float) -> None:
+    free = _solve(pb)
+    if _same_state(pb):
+        _check_degenerate(free)
+        return
+    if _no_time_pressure(pb) and _check_no_optimum(free):
+        return
+    assert free.status == "ok", free.message
+    limit = frac * free.trajectory.max_thrust()[0]
+    sol = _solve(pb, max_thrust_n=limit)
+    event(f"thrust limit: {sol.status}")
+    if sol.status == "infeasible":
+        assert sol.trajectory is None
+        assert sol.message
+        return
+    t = np.linspace(0.0, sol.duration_s, 4001)
+    thrust = np.linalg.norm(sample(sol, t).thrust, axis=1)
+    assert thrust.max() <= limit * (1 + 1e-9)
+    if frac >= 1.0:
+        assert sol.status == "ok"
+
+
+@PROFILE
+@given(pb=problems(q=st.one_of(st.just(0.0), log_uniform(1e-9, 400.0)), windy=True))
+def test_free_time_is_local_minimum(pb: dict) -> None:
+    sol = _solve(pb, method="exact")
+    if _same_state(pb):
+        _check_degenerate(sol)
+        return
+    if _no_time_pressure(pb) and _check_no_optimum(sol):
+        return
+    assert sol.status == "ok", sol.message
+    tf = sol.duration_s
+    args = (pb["x0"], pb["xf"], pb["m"], pb["kd"], pb["ci"], pb["g"])
+    j0 = cost_mp(*args, tf, wind=pb["w"], dps=40)
+    for f in (1 - 1e-4, 1 + 1e-4):
+        # mpmath values carry no rounding noise; a relative slack of 1e-15 only covers the
+        # conversion of the final comparison
+        assert cost_mp(*args, tf * f, wind=pb["w"], dps=40) >= j0 * (1 - 1e-15)
+    assert sol.cost == pytest.approx(
+        float(j0), rel=_cost_tolerance(pb, solve_mp(*args, tf, wind=pb["w"], dps=40))
+    )
+
+
+@settings(PROFILE, max_examples=40)
+@given(
+    rows=st.lists(
+        problems().filter(lambda pb: not (_same_state(pb) or _no_time_pressure(pb))),
+        min_size=1,
+        max_size=12,
+    ),
+    free=st.booleans(),
+)
+def test_solve_many_agrees_with_solve(rows: list, free: bool) -> None:
+    # one vehicle per batch: take the first row's vehicle, each row keeps its own states/tf.
+    # Compared with the exact single solve: "auto" may pick the long-haul approximation,
+    # whose (reported) error the batch need not share (see test_auto_* in the cross-checks).
+    pb0 = rows[0]
+    veh = vehicle(pb0["m"], pb0["kd"], pb0["ci"], pb0["g"])
+    starts = np.array([r["x0"] for r in rows], float)
+    goals = np.array([r["xf"] for r in rows], float)
+    tfs = None if free else np.array([r["tf"] for r in rows], float)
+    batch = solve_many(starts, goals, veh, duration_s=tfs)
+    assert np.shape(batch.cost) == (len(rows),)
+    for k, r in enumerate(rows):
+        st_, gl = states(r["x0"], r["xf"])
+        one = solve(st_, gl, veh, duration_s=None if free else r["tf"], method="exact")
+        # same maths, different vectorisation: costs to 1e-12. Free durations to 1e-8: J is
+        # flat at the optimum, so root solvers stopping at slightly different |H| leave tf
+        # different by ~|H|/J'' (seen: 1.5e-10 at Q ≈ 830) with no visible effect on J.
+        assert batch.cost[k] == pytest.approx(one.cost, rel=1e-12)
+        assert batch.duration_s[k] == pytest.approx(one.duration_s, rel=1e-8 if free else 0)
+
+
+@PROFILE
+@given(
+    pb=problems(q=st.just(0.0)),
+    cd=st.floats(0.05, 1.5),
+    length=log_uniform(0.05, 20.0),
+    rho=st.floats(0.3, 1.3),
+)
+def test_aero_rule_fixed_duration_matches_mpmath(
+    pb: dict, cd: float, length: float, rho: float
+) -> None:
+    # the paper's rule: kd = ½ C_D ρ (π l²/4) · |pf - p0| / tf, here at a given duration
+    start, goal = states(pb["x0"], pb["xf"])
+    veh = vehicle(pb["m"], 0.0, pb["ci"], pb["g"], aero=(cd, length, rho))
+    sol = solve(start, goal, veh, duration_s=pb["tf"], method="exact")
+    dist = math.dist(pb["x0"][:3], pb["xf"][:3])
+    kd = 0.5 * cd * rho * math.pi * length**2 / 4 * dist / pb["tf"]
+    assert sol.drag_kg_s == pytest.approx(kd, rel=1e-14, abs=1e-300)
+    ref = solve_mp(pb["x0"], pb["xf"], pb["m"], kd, pb["ci"], pb["g"], pb["tf"], dps=60)
+    assert sol.cost == pytest.approx(float(ref.cost), rel=_cost_tolerance({**pb, "kd": kd}, ref))
