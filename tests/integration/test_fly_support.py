@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 
@@ -40,11 +41,12 @@ def run(link, **opts) -> FlightResult:
 
 def assert_bounds(result: FlightResult, rate_hz: float = 50.0) -> None:
     s = result.summary
-    assert s["status"] == "ok", result.message
+    text = json.dumps(s)  # the whole summary in the failure message
+    assert s["status"] == "ok", f"{result.message}: {text}"
     assert result.exit_code == 0
-    assert s["final_position_error_m"] <= FINAL_POSITION_M, s
-    assert s["rms_tracking_error_m"] <= RMS_TRACKING_M, s
-    assert s["setpoint_interval_s"]["p99"] <= P99_FACTOR / rate_hz, s
+    assert s["final_position_error_m"] <= FINAL_POSITION_M, text
+    assert s["rms_tracking_error_m"] <= RMS_TRACKING_M, text
+    assert s["setpoint_interval_s"]["p99"] <= P99_FACTOR / rate_hz, text
 
 
 def no_stream_threads() -> bool:
