@@ -76,8 +76,8 @@ def main(argv: list[str] | None = None) -> int:
 
     import ruckig
     import scipy
-    from mavtraj.solver import BoundaryState, Vehicle, solve, solve_many
 
+    from mavtraj.solver import BoundaryState, Vehicle, solve, solve_many
     from tests._reference.transcription import solve_transcription
 
     rng = np.random.default_rng(20261213)
