@@ -40,7 +40,7 @@ from mavtraj.link.base import (
     PositionSample,
     VehicleState,
 )
-from mavtraj.setpoints import HoldSource, SetpointSource, TrajectorySource, YawPolicy
+from mavtraj.setpoints import HoldSource, SetpointSource, TrajectorySource, YawMode, YawPolicy
 from mavtraj.stream import DEFAULT_RATE_HZ, Streamer, validate_rate_hz
 from mavtraj.watchdog import Action, Reason, WatchdogLimits, decide
 
@@ -264,6 +264,8 @@ class _Flight:
         return self.streamer
 
     def _yaw_now(self, st: VehicleState) -> YawPolicy:
+        if st.yaw_rad is None and self.opts.yaw.yaw_rad is None:
+            return YawPolicy(YawMode.FREE)  # yaw unknown: do not command one
         return self.opts.yaw.with_current(st.yaw_rad if st.yaw_rad is not None else 0.0)
 
     def _plan(self, st: VehicleState, goal_p_ned: Vec3, goal_v_ned: Vec3, main: bool) -> Any:

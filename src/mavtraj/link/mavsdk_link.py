@@ -186,7 +186,8 @@ class MavsdkLink(AutopilotLink):
                 3: LandedState.TAKEOFF,
                 4: LandedState.LANDING,
             }.get(int(self._telemetry.landed_state()), LandedState.UNDEFINED)
-            yaw = math.radians(float(self._telemetry.heading().heading_deg))
+            heading = float(self._telemetry.heading().heading_deg)
+            yaw = math.radians(heading) if math.isfinite(heading) else None  # NaN until ATTITUDE
         name = fm.name if fm is not None else "UNKNOWN"
         with self._lock:
             return VehicleState(
@@ -238,6 +239,8 @@ class MavsdkLink(AutopilotLink):
             yaw_deg = math.degrees(sp.yaw_rad)
         else:  # MAVSDK always sends a yaw: hold the current heading
             yaw_deg = float(self._telemetry.heading().heading_deg)
+            if not math.isfinite(yaw_deg):
+                yaw_deg = 0.0
         p = sp.position_ned_m
         v = sp.velocity_ned_m_s or (0.0, 0.0, 0.0)
         a = sp.acceleration_ned_m_s2
