@@ -227,7 +227,10 @@ def add_parser(subparsers: Any) -> None:
 
 
 def run_demo(args: argparse.Namespace) -> int:
-    sitl_mocks: Any = importlib.import_module("sitl_mocks")  # the mocks ship with mavtraj
+    try:
+        sitl_mocks: Any = importlib.import_module("sitl_mocks")  # the mocks ship with mavtraj
+    except ImportError as exc:
+        raise LinkError(f"mavtraj demo needs the bundled sitl_mocks package: {exc}") from exc
 
     if not (math.isfinite(args.speedup) and 0.1 <= args.speedup <= 20.0):
         raise InvalidInputError(f"--speedup must be in [0.1, 20], got {args.speedup:g}")
