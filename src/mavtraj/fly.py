@@ -114,6 +114,7 @@ class FlyOptions:
     duration_s: float | None = None
     max_speed_m_s: float | None = None
     max_thrust_n: float | None = None
+    max_tilt_deg: float | None = None  # stretch free-time plans whose thrust tilts beyond this
     rate_hz: float = DEFAULT_RATE_HZ
     yaw: YawPolicy = field(default_factory=YawPolicy)
     on_end: str = "handover"  # "handover" (PX4 Hold / ArduPilot GUIDED position hold) | "hold"
@@ -139,6 +140,10 @@ class FlyOptions:
         if not (math.isfinite(self.takeoff_alt_m) and 0.5 <= self.takeoff_alt_m <= 100.0):
             raise InvalidInputError(
                 f"takeoff_alt_m must be in [0.5, 100] m, got {self.takeoff_alt_m!r}"
+            )
+        if self.max_tilt_deg is not None and not 5.0 <= self.max_tilt_deg <= 85.0:
+            raise InvalidInputError(
+                f"max_tilt_deg must be in [5, 85] deg, got {self.max_tilt_deg!r}"
             )
         for name in ("duration_s", "max_speed_m_s", "max_thrust_n"):
             v = getattr(self, name)
@@ -291,14 +296,23 @@ class _Flight:
                     remaining = self.legs[0][0] + self.opts.duration_s - self._now()
                     duration = remaining if remaining > 0.5 else None
             max_speed, max_thrust = self.opts.max_speed_m_s, self.opts.max_thrust_n
-        sol = solve(
-            BoundaryState(p0, v0),
-            BoundaryState(goal_p, goal_v),
-            self.vehicle,
-            duration,
-            max_speed_m_s=max_speed,
-            max_thrust_n=max_thrust,
-        )
+        start, goal = BoundaryState(p0, v0), BoundaryState(goal_p, goal_v)
+
+        def attempt(d: float | None) -> Any:
+            return solve(
+                start, goal, self.vehicle, d, max_speed_m_s=max_speed, max_thrust_n=max_thrust
+            )
+
+        sol = attempt(duration)
+        limit = self.opts.max_tilt_deg
+        if limit is not None and sol.status != "infeasible":
+            tilt = self._max_tilt_deg(sol)
+            if tilt > limit and duration is None:
+                sol = self._stretch_for_tilt(attempt, sol, limit)
+            elif tilt > limit:
+                log.warning(
+                    "plan needs %.0f deg of tilt (limit %.0f) at the fixed duration", tilt, limit
+                )
         log.info(
             "plan: %s, %.2f s, cost %.1f (%s) from %s to %s",
             sol.status,
@@ -309,6 +323,44 @@ class _Flight:
             goal_p,
         )
         return sol
+
+    def _max_tilt_deg(self, sol: Any) -> float:
+        """Largest angle [deg] between the planned thrust and "up" (against gravity)."""
+        t = np.linspace(0.0, float(sol.duration_s), 201)
+        thrust = np.asarray(sol.trajectory.sample(t).thrust, dtype=np.float64)
+        g = np.asarray(getattr(self.vehicle, "gravity_m_s2", (0.0, 0.0, 9.81)), dtype=np.float64)
+        up = -g / max(float(np.linalg.norm(g)), 1e-9)
+        along = thrust @ up
+        across = np.linalg.norm(thrust - np.outer(along, up), axis=1)
+        return float(np.degrees(np.max(np.arctan2(across, along))))
+
+    def _stretch_for_tilt(
+        self, attempt: Callable[[float | None], Any], sol: Any, limit: float
+    ) -> Any:
+        """The shortest fixed duration whose plan stays within ``limit`` degrees of tilt
+        (bisection; the free-time plan is the lower end)."""
+        lo, hi = float(sol.duration_s), float(sol.duration_s)
+        best = None
+        for _ in range(8):
+            hi *= 1.5
+            cand = attempt(hi)
+            if cand.status != "infeasible" and self._max_tilt_deg(cand) <= limit:
+                best = cand
+                break
+        if best is None:
+            log.warning("no duration up to %.1f s keeps the tilt under %.0f deg", hi, limit)
+            return sol
+        for _ in range(20):
+            if hi - lo < 0.01:
+                break
+            mid = 0.5 * (lo + hi)
+            cand = attempt(mid)
+            if cand.status != "infeasible" and self._max_tilt_deg(cand) <= limit:
+                best, hi = cand, mid
+            else:
+                lo = mid
+        log.info("tilt limit %.0f deg: duration %.2f s -> %.2f s", limit, sol.duration_s, hi)
+        return best
 
     # ------------------------------------------------------------------ phases
     def engage(self) -> VehicleState:

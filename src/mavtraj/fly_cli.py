@@ -37,7 +37,7 @@ log = logging.getLogger(__name__)
 
 DEMO_PROFILE = Path(__file__).resolve().parents[2] / "configs" / "vehicles" / "dji_phantom4pro.toml"
 DEMO_GOAL = (10.0, 2.0, -5.0, 0.0, 2.0, 0.0)  # N, E, D, VN, VE, VD
-DEMO_MAX_SPEED_M_S = 4.0  # keeps the plan inside the mock's 35 deg tilt envelope
+DEMO_MAX_TILT_DEG = 30.0  # the profile's mock tilts at most 35 deg; keep a margin for feedback
 
 
 def _floats(text: str, name: str, counts: tuple[int, ...]) -> tuple[float, ...]:
@@ -107,6 +107,7 @@ def options_from_args(args: argparse.Namespace) -> FlyOptions:
         duration_s=args.duration,
         max_speed_m_s=args.max_speed,
         max_thrust_n=args.max_thrust,
+        max_tilt_deg=args.max_tilt,
         rate_hz=args.rate if args.rate is not None else DEFAULT_RATE_HZ,
         yaw=_yaw(args.yaw, args.frame),
         on_end=args.on_end,
@@ -171,6 +172,9 @@ def _add_fly_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, metavar="S", help="fixed flight time [s]")
     p.add_argument("--max-speed", type=float, metavar="V", help="speed limit [m/s]")
     p.add_argument("--max-thrust", type=float, metavar="N", help="thrust limit [N]")
+    p.add_argument("--max-tilt", type=float, metavar="DEG",
+                   help="stretch a free-time plan until its thrust tilts at most DEG from "
+                   "vertical (e.g. PX4 MPC_TILTMAX_AIR)")  # fmt: skip
     p.add_argument("--rate", type=float, metavar="HZ", help="setpoint rate, 10-100 (default 50)")
     p.add_argument("--yaw", default="hold", metavar="hold|travel|free|DEG",
                    help="yaw policy (DEG: fixed, in --frame's convention)")  # fmt: skip
@@ -250,7 +254,8 @@ def run_demo(args: argparse.Namespace) -> int:
         fly_args = argparse.Namespace(
             connect=conn, autopilot=args.autopilot, to=goal, backend="pymavlink",
             record=args.record, baud=57600, vehicle=profile, frame="ned", arm=True,
-            takeoff_alt=3.0, duration=None, max_speed=DEMO_MAX_SPEED_M_S, max_thrust=None,
+            takeoff_alt=3.0, duration=None, max_speed=None, max_thrust=None,
+            max_tilt=DEMO_MAX_TILT_DEG,
             rate=None, yaw="hold", on_end="handover", hold_s=1.0, clock="auto",
             system_id=None, ready_timeout=60.0, identify_timeout=10.0, json=args.json,
             plot=args.plot,

@@ -37,8 +37,9 @@ KEYS = {
         ((10.0, 2.0, -5.0), (0.0, 2.0, 0.0), {"max_speed_m_s": 4.0}),  # Case-1-like, moving goal
         ((-4.0, 6.0, -3.0), (0.0, 0.0, 0.0), {"duration_s": 5.0}),  # fixed time
         ((0.0, 0.0, -6.0), (0.0, 0.0, 0.0), {}),  # free time, straight up
+        ((10.0, 2.0, -5.0), (0.0, 2.0, 0.0), {"max_tilt_deg": 30.0}),  # free time, tilt-limited
     ],
-    ids=["moving-goal-speed-limit", "fixed-time", "free-time-climb"],
+    ids=["moving-goal-speed-limit", "fixed-time", "free-time-climb", "free-time-tilt-limit"],
 )
 def test_from_the_ground(goal_p, goal_v, limits):
     with Px4Mock(options=MockOptions(speedup=SPEEDUP)) as mock:
