@@ -12,7 +12,7 @@ import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
 from mavtraj.errors import InvalidInputError
-from mavtraj.solver._kernel import ExactAxes, exact_axes
+from mavtraj.solver._kernel import ExactAxes, exact_axes, exact_hamiltonian
 from mavtraj.solver._trajectory import FloatArray, Trajectory
 from mavtraj.solver._types import AeroDrag, BoundaryState, Vec3, Vehicle, finite_float
 
@@ -646,7 +646,7 @@ def solve(
         duration_s is not None
         and max_speed_m_s is None
         and max_thrust_n is None
-        and method != "long_haul"
+        and (method == "auto" or method == "exact")
         and type(start) is BoundaryState
         and type(goal) is BoundaryState
         and type(vehicle) is Vehicle
@@ -660,6 +660,20 @@ def solve(
         kd = vehicle.drag_kg_s
         if method == "exact" or kd * tf < LONG_HAUL_MIN_Q * m:
             return _fast_exact(start, goal, vehicle, tf, m, kd, method, t_start)
+    elif (
+        duration_s is None
+        and max_speed_m_s is None
+        and max_thrust_n is None
+        and (method == "auto" or method == "exact")
+        and type(start) is BoundaryState
+        and type(goal) is BoundaryState
+        and type(vehicle) is Vehicle
+        and vehicle.aero is None
+        and long_haul_tol_m == LONG_HAUL_TOL_M
+    ):
+        fast = _fast_free(start, goal, vehicle, method, t_start)
+        if fast is not None:
+            return fast
     if not isinstance(start, BoundaryState):
         raise InvalidInputError(f"solve.start must be a BoundaryState, got {start!r}")
     if not isinstance(goal, BoundaryState):
@@ -721,6 +735,41 @@ def _fast_exact(
     return Solution(
         "ok", args, traj, tf, cost, "exact", kd, ax.q, solve_time_s=time.perf_counter() - t_start
     )
+
+
+def _fast_free(
+    start: BoundaryState, goal: BoundaryState, vehicle: Vehicle, method: Method, t_start: float
+) -> Solution | None:
+    """Free time, fixed kd, no limits: the H(tf) = 0 root with no intermediate objects.
+
+    Returns None where the general path must decide (long-haul candidates, degenerate cases).
+    """
+    case = _Case(start, goal, vehicle)
+    m, kd = case.m, vehicle.drag_kg_s
+    g = case.geff(kd)
+    c = 0.5 * m * m * (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) + vehicle.time_weight
+    if c <= 0.0 or case.is_trivial():
+        return None
+    guess = case.drag_free_guess()
+    if kd > 0.0 and method == "auto":
+        t3 = case.theorem3(kd)
+        if t3 is not None and t3 * kd > LONG_HAUL_MIN_Q * m:
+            return None
+    p0, v0, pf, vf = case.p0, case.v0, case.pf, case.vf
+    n = 0
+
+    def h(tf: float) -> float:
+        nonlocal n
+        n += 1
+        return exact_hamiltonian(p0, v0, pf, vf, m, kd, tf) + c
+
+    tf = _secant_root(h, guess)
+    if tf is None:
+        return None
+    sol = _fast_exact(start, goal, vehicle, tf, m, kd, method, t_start)
+    sol._args = (start, goal, vehicle, None, None, None, method, LONG_HAUL_TOL_M)
+    sol.iterations = n
+    return sol
 
 
 def _infeasible(
