@@ -190,3 +190,43 @@ def exact_hamiltonian(
     return -0.5 * (l2x * l2x + l2y * l2y + l2z * l2z) / m2 - (
         vf[0] * l1x + vf[1] * l1y + vf[2] * l1z
     )
+
+
+def exact_hamiltonian_dt(
+    p0: tuple[float, float, float],
+    v0: tuple[float, float, float],
+    pf: tuple[float, float, float],
+    vf: tuple[float, float, float],
+    mass_kg: float,
+    drag_kg_s: float,
+    tf: float,
+) -> tuple[float, float]:
+    """(H_u, dH_u/dtf) at fixed kd, for Newton's method on dJ/dtf = 0.
+
+    With A = m^2 W: dA/dtf = phi phi^T, phi = (tf f1(Q), exp(-Q)) (the Gramian's integrand at
+    s = tf), and d(d)/dtf = (-v0 exp(-Q), alpha v0 exp(-Q)); so per axis
+    d(lam)/dtf = A^{-1} (m^2 d' - (phi . lam) phi).
+    """
+    alpha = drag_kg_s / mass_kg
+    f1q, g11, g12, g22, e = gram(alpha * tf)
+    a11 = tf * tf * tf * g11
+    a12 = tf * tf * g12
+    a22 = tf * g22
+    m2 = mass_kg * mass_kg
+    inv = 1.0 / (a11 * a22 - a12 * a12)
+    tf1 = tf * f1q
+    h = 0.0
+    dh = 0.0
+    for i in range(3):
+        d1 = pf[i] - p0[i] - v0[i] * tf1
+        d2 = vf[i] - v0[i] * e
+        l1 = (a22 * d1 - a12 * d2) * inv * m2
+        l2 = (a11 * d2 - a12 * d1) * inv * m2
+        s = tf1 * l1 + e * l2
+        r1 = -m2 * v0[i] * e - s * tf1
+        r2 = m2 * alpha * v0[i] * e - s * e
+        dl1 = (a22 * r1 - a12 * r2) * inv
+        dl2 = (a11 * r2 - a12 * r1) * inv
+        h -= 0.5 * l2 * l2 / m2 + vf[i] * (l1 - alpha * l2)
+        dh -= l2 * dl2 / m2 + vf[i] * (dl1 - alpha * dl2)
+    return h, dh

@@ -12,7 +12,7 @@ import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
 from mavtraj.errors import InvalidInputError
-from mavtraj.solver._kernel import ExactAxes, exact_axes, exact_hamiltonian
+from mavtraj.solver._kernel import ExactAxes, exact_axes, exact_hamiltonian_dt
 from mavtraj.solver._trajectory import FloatArray, Trajectory
 from mavtraj.solver._types import AeroDrag, BoundaryState, Vec3, Vehicle, finite_float
 
@@ -496,21 +496,7 @@ class _Case:
             s2 += a * a + a * b + b * b
         if c <= 0.0:  # no gravity, no time weight: any positive start will do
             return max(math.sqrt(s0) / max(math.sqrt(s2), 1.0), 1.0)
-        t = max((18.0 * m2 * s0 / c) ** 0.25, math.sqrt(2.0 * m2 * s2 / c), 1e-6)
-        for _ in range(30):
-            f = c * t**4 - 2.0 * m2 * s2 * t * t + 12.0 * m2 * s1 * t - 18.0 * m2 * s0
-            df = 4.0 * c * t**3 - 4.0 * m2 * s2 * t + 12.0 * m2 * s1
-            if df <= 0.0:
-                break
-            step = f / df
-            t_new = t - step
-            if t_new <= 0.5 * t:
-                t_new = 0.5 * t
-            if abs(t_new - t) <= 1e-12 * t:
-                t = t_new
-                break
-            t = t_new
-        return float(t)
+        return _quartic_root(2.0 * m2 * s2 / c, 12.0 * m2 * s1 / c, 18.0 * m2 * s0 / c)
 
     def free_time_exact_fixed_kd(self) -> tuple[float | None, int, str]:
         """Root of dJ/dtf = H_u(tf) + hover_rate = 0 (kd fixed); (tf, evaluations, why-not)."""
@@ -528,17 +514,18 @@ class _Case:
         p0, v0, pf, vf, m = self.p0, self.v0, self.pf, self.vf, self.m
         n = 0
 
-        def h(tf: float) -> float:
+        def hd(tf: float) -> tuple[float, float]:
             nonlocal n
             n += 1
-            return exact_axes(p0, v0, pf, vf, m, kd, tf).hamiltonian_u + c
+            h, dh = exact_hamiltonian_dt(p0, v0, pf, vf, m, kd, tf)
+            return h + c, dh
 
         guess = self.drag_free_guess()
         if kd > 0.0:
             t3 = self.theorem3(kd)
             if t3 is not None and t3 * kd / m > LONG_HAUL_MIN_Q:
                 guess = max(guess, t3)
-        tf = _secant_root(h, guess)
+        tf = _newton_root(hd, guess)
         if tf is None:
             return None, n, "no finite optimal duration found (dJ/dtf does not change sign)"
         return tf, n, ""
@@ -565,43 +552,54 @@ class _Case:
         return x, n
 
 
-def _secant_root(h: Any, guess: float) -> float | None:
-    """Root of an increasing h(t) on t > 0: secant steps from ``guess``, safeguarded by a
-    bracket (bisection in log t when a step leaves it, doubling/halving until one exists)."""
+def _quartic_root(a: float, b: float, d: float) -> float:
+    """Largest positive root of t^4 - a t^2 + b t - d (a, d >= 0), to ~1e-7 relative.
+
+    Newton from an upper bound: beyond sqrt(a/6) the quartic is convex, so the iterates
+    decrease monotonically to the root. Only a starting guess for the drag case needs it.
+    """
+    t = math.sqrt(a) + math.sqrt(math.sqrt(d)) + abs(b) ** (1.0 / 3.0) + 1e-9
+    for _ in range(60):
+        t2 = t * t
+        f = (t2 - a) * t2 + b * t - d
+        df = (4.0 * t2 - 2.0 * a) * t + b
+        if df <= 0.0:
+            break
+        step = f / df
+        t -= step
+        if step <= 1e-7 * t:
+            break
+    return t
+
+
+def _newton_root(hd: Any, guess: float) -> float | None:
+    """Root of an increasing h(t) on t > 0, ``hd(t) -> (h, dh/dt)``: Newton's method from
+    ``guess``, safeguarded by a bracket (bisection in log t when a step leaves it or the slope
+    is not positive; doubling/halving until a bracket exists)."""
     lo = hi = math.nan  # h(lo) < 0 <= h(hi) once found
-    t0 = guess
-    h0 = h(t0)
-    if h0 == 0.0:
-        return t0
-    if h0 < 0.0:
-        lo = t0
-        t1 = t0 * 1.01
-    else:
-        hi = t0
-        t1 = t0 * 0.99
+    t = guess
     for _ in range(200):
-        h1 = h(t1)
-        if h1 == 0.0:
-            return t1
-        if h1 < 0.0:
-            if not lo >= t1:  # also when lo is nan
-                lo = max(t1, lo) if lo == lo else t1
-        elif not hi <= t1:
-            hi = min(t1, hi) if hi == hi else t1
+        h, dh = hd(t)
+        if h == 0.0:
+            return t
+        if h < 0.0:
+            lo = t if lo != lo else max(lo, t)
+        else:
+            hi = t if hi != hi else min(hi, t)
         have = lo == lo and hi == hi
         if have and hi - lo <= _TF_RTOL * lo:
             return 0.5 * (lo + hi)
-        t2 = t1 - h1 * (t1 - t0) / (h1 - h0) if h1 != h0 else math.nan
+        t_new = t - h / dh if dh > 0.0 else math.nan
         if have:
-            if not (lo < t2 < hi):
-                t2 = math.sqrt(lo * hi)
-        elif not (0.25 * t1 < t2 < 4.0 * t1):
-            t2 = 2.0 * t1 if h1 < 0.0 else 0.5 * t1
-            if t2 > guess * _MAX_STRETCH or t2 < guess / _MAX_STRETCH:
+            if not (lo < t_new < hi):
+                t_new = math.sqrt(lo * hi)
+        elif not (0.25 * t < t_new < 4.0 * t):
+            t_new = 2.0 * t if h < 0.0 else 0.5 * t
+            if t_new > guess * _MAX_STRETCH or t_new < guess / _MAX_STRETCH:
                 return None
-        if abs(t2 - t1) <= _TF_RTOL * t1:
-            return t2
-        t0, h0, t1 = t1, h1, t2
+        if abs(t_new - t) <= _TF_RTOL * t:
+            return t_new
+        t = t_new
     return None
 
 
@@ -744,26 +742,41 @@ def _fast_free(
 
     Returns None where the general path must decide (long-haul candidates, degenerate cases).
     """
-    case = _Case(start, goal, vehicle)
-    m, kd = case.m, vehicle.drag_kg_s
-    g = case.geff(kd)
+    p0, v0 = start.position_m, start.velocity_m_s
+    pf, vf = goal.position_m, goal.velocity_m_s
+    m, kd = vehicle.mass_kg, vehicle.drag_kg_s
+    g = vehicle.gravity_m_s2 if kd == 0.0 else vehicle.effective_gravity(kd)
     c = 0.5 * m * m * (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) + vehicle.time_weight
-    if c <= 0.0 or case.is_trivial():
+    if c <= 0.0 or (p0 == pf and v0 == (0.0, 0.0, 0.0) and vf == (0.0, 0.0, 0.0)):
         return None
-    guess = case.drag_free_guess()
+    # Drag-free optimality quartic for the starting guess (see _Case.drag_free_guess).
+    s0 = s1 = s2 = 0.0
+    for i in range(3):
+        d, a, b = pf[i] - p0[i], v0[i], vf[i]
+        s0 += d * d
+        s1 += d * (a + b)
+        s2 += a * a + a * b + b * b
+    m2c = m * m / c
+    guess = _quartic_root(2.0 * m2c * s2, 12.0 * m2c * s1, 18.0 * m2c * s0)
     if kd > 0.0 and method == "auto":
-        t3 = case.theorem3(kd)
-        if t3 is not None and t3 * kd > LONG_HAUL_MIN_Q * m:
+        # Theorem 3's duration: a long flight may qualify for the long-haul approximation.
+        alpha = kd / m
+        b2 = 0.0
+        for i in range(3):
+            bb = pf[i] - p0[i] - (vf[i] + v0[i]) / alpha
+            b2 += bb * bb
+        t3 = 2.0 / alpha + kd * math.sqrt(b2 / (2.0 * c))
+        if t3 * alpha > LONG_HAUL_MIN_Q:
             return None
-    p0, v0, pf, vf = case.p0, case.v0, case.pf, case.vf
     n = 0
 
-    def h(tf: float) -> float:
+    def hd(tf: float) -> tuple[float, float]:
         nonlocal n
         n += 1
-        return exact_hamiltonian(p0, v0, pf, vf, m, kd, tf) + c
+        h, dh = exact_hamiltonian_dt(p0, v0, pf, vf, m, kd, tf)
+        return h + c, dh
 
-    tf = _secant_root(h, guess)
+    tf = _newton_root(hd, guess)
     if tf is None:
         return None
     sol = _fast_exact(start, goal, vehicle, tf, m, kd, method, t_start)
