@@ -569,7 +569,7 @@ def _quartic_root(a: float, b: float, d: float) -> float:
         t -= step
         if step <= 1e-7 * t:
             break
-    return t
+    return float(t)
 
 
 def _newton_root(hd: Any, guess: float) -> float | None:
