@@ -54,26 +54,46 @@ def _gram_v(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArr
 
 
 def _exact_v(
-    x0: FloatArray, xf: FloatArray, m: float, kd: FloatArray, tf: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """(J_u, H_u) for rows of x0, xf (n, 6), kd (n,), tf (n,)."""
+    x0: FloatArray,
+    xf: FloatArray,
+    m: float,
+    kd: FloatArray,
+    tf: FloatArray,
+    derivative: bool = False,
+) -> tuple[FloatArray, FloatArray, FloatArray | None]:
+    """(J_u, H_u, dH_u/dtf or None) for rows of x0, xf (n, 6), kd (n,), tf (n,).
+
+    The vectorised twin of ``_kernel.exact_axes`` / ``exact_hamiltonian_dt``.
+    """
     alpha = kd / m
     q = alpha * tf
     f1, g11, g12, g22, e = _gram_v(q)
     a11 = tf**3 * g11
     a12 = tf * tf * g12
     a22 = tf * g22
-    inv = (m * m) / (a11 * a22 - a12 * a12)
+    m2 = m * m
+    inv = 1.0 / (a11 * a22 - a12 * a12)
     p0, v0, pf, vf = x0[:, :3], x0[:, 3:], xf[:, :3], xf[:, 3:]
-    d1 = pf - p0 - v0 * (tf * f1)[:, None]
-    d2 = vf - v0 * e[:, None]
-    l1 = (a22[:, None] * d1 - a12[:, None] * d2) * inv[:, None]
-    l2 = (a11[:, None] * d2 - a12[:, None] * d1) * inv[:, None]
-    ju = 0.5 * np.einsum("ij,ij->i", d1, l1) + 0.5 * np.einsum("ij,ij->i", d2, l2)
-    hu = -0.5 * np.einsum("ij,ij->i", l2, l2) / (m * m) - np.einsum(
-        "ij,ij->i", vf, l1 - alpha[:, None] * l2
-    )
-    return ju, hu
+    tf1 = (tf * f1)[:, None]
+    ec = e[:, None]
+    d1 = pf - p0 - v0 * tf1
+    d2 = vf - v0 * ec
+    a11c, a12c, a22c, invc = a11[:, None], a12[:, None], a22[:, None], (m2 * inv)[:, None]
+    l1 = (a22c * d1 - a12c * d2) * invc
+    l2 = (a11c * d2 - a12c * d1) * invc
+    ju = 0.5 * (np.einsum("ij,ij->i", d1, l1) + np.einsum("ij,ij->i", d2, l2))
+    al = alpha[:, None]
+    hu = -0.5 * np.einsum("ij,ij->i", l2, l2) / m2 - np.einsum("ij,ij->i", vf, l1 - al * l2)
+    if not derivative:
+        return ju, hu, None
+    sc = tf1 * l1 + ec * l2
+    r1 = -m2 * v0 * ec - sc * tf1
+    r2 = m2 * al * v0 * ec - sc * ec
+    ic = inv[:, None]
+    dl1 = (a22c * r1 - a12c * r2) * ic
+    dl2 = (a11c * r2 - a12c * r1) * ic
+    dh = -np.einsum("ij,ij->i", l2, dl2) / m2 - np.einsum("ij,ij->i", vf, dl1 - al * dl2)
+    return ju, hu, dh
 
 
 def _as_states(name: str, a: ArrayLike) -> FloatArray:
@@ -134,7 +154,7 @@ def solve_many(
     solvable = np.flatnonzero(ok)
     for s in range(0, solvable.shape[0], _CHUNK):
         sl = solvable[s : s + _CHUNK]
-        ju, _ = _exact_v(x0[sl], xf[sl], m, kd[sl], tf[sl])
+        ju, _, _ = _exact_v(x0[sl], xf[sl], m, kd[sl], tf[sl])
         ge = np.asarray(vehicle.gravity_m_s2) + (kd[sl] / m)[:, None] * np.asarray(vehicle.wind_m_s)
         bnd = -m * np.einsum("ij,ij->i", ge, m * dv[sl] + kd[sl, None] * dp[sl])
         hover = 0.5 * m * m * np.einsum("ij,ij->i", ge, ge) + vehicle.time_weight
@@ -224,22 +244,29 @@ def _root_chunk(
             lo[dn] *= 0.5
             hlo[dn] = h(lo[dn], dn)
     ok = (hlo < 0.0) & (hhi >= 0.0)
-    # Illinois regula falsi on the bracket (superlinear, never leaves it).
-    side = np.zeros(n)
-    t = 0.5 * (lo + hi)
+    # Newton's method with the analytic dH/dtf, safeguarded by the bracket: a step that
+    # leaves it (or meets a non-positive slope) becomes a false-position step on the bracket
+    # (a bisection in log t if that fails too). Only unconverged rows are evaluated.
+    t = np.where(hg < 0.0, lo, hi)
+    act = np.flatnonzero(ok)
     for _ in range(100):
-        t = (lo * hhi - hi * hlo) / (hhi - hlo)
-        t = np.where(np.isfinite(t) & (t > lo) & (t < hi), t, 0.5 * (lo + hi))
-        ht = h(t)
-        neg = ht < 0.0
-        lo = np.where(neg, t, lo)
-        hlo = np.where(neg, ht, hlo)
-        hi = np.where(neg, hi, t)
-        hhi = np.where(neg, hhi, ht)
-        # Illinois: halve the stale end's value when the same side moves twice.
-        hhi = np.where(neg & (side < 0), 0.5 * hhi, hhi)
-        hlo = np.where(~neg & (side > 0), 0.5 * hlo, hlo)
-        side = np.where(neg, -1.0, 1.0)
-        if np.all(hi - lo <= 1e-13 * hi):
+        if act.shape[0] == 0:
             break
+        ta, la, ha = t[act], lo[act], hi[act]
+        _, h, dh = _exact_v(x0[act], xf[act], m, kdv[act], ta, derivative=True)
+        assert dh is not None
+        h = h + c
+        neg = h < 0.0
+        la = np.where(neg, ta, la)
+        ha = np.where(neg, ha, ta)
+        hla = np.where(neg, h, hlo[act])
+        hha = np.where(neg, hhi[act], h)
+        t_new = ta - h / dh
+        bad = ~((t_new > la) & (t_new < ha) & (dh > 0.0))
+        fp = (la * hha - ha * hla) / (hha - hla)
+        fp = np.where((fp > la) & (fp < ha), fp, np.sqrt(la * ha))
+        t_new = np.where(bad, fp, t_new)
+        done = (np.abs(t_new - ta) <= 1e-13 * ta) | (ha - la <= 1e-13 * ha) | (h == 0.0)
+        t[act], lo[act], hi[act], hlo[act], hhi[act] = t_new, la, ha, hla, hha
+        act = act[~done]
     return t, ok
