@@ -253,20 +253,20 @@ def _root_chunk(
         if act.shape[0] == 0:
             break
         ta, la, ha = t[act], lo[act], hi[act]
-        _, h, dh = _exact_v(x0[act], xf[act], m, kdv[act], ta, derivative=True)
-        assert dh is not None
-        h = h + c
-        neg = h < 0.0
+        _, hv, dhv = _exact_v(x0[act], xf[act], m, kdv[act], ta, derivative=True)
+        assert dhv is not None
+        hv = hv + c
+        neg = hv < 0.0
         la = np.where(neg, ta, la)
         ha = np.where(neg, ha, ta)
-        hla = np.where(neg, h, hlo[act])
-        hha = np.where(neg, hhi[act], h)
-        t_new = ta - h / dh
-        bad = ~((t_new > la) & (t_new < ha) & (dh > 0.0))
+        hla = np.where(neg, hv, hlo[act])
+        hha = np.where(neg, hhi[act], hv)
+        t_new = ta - hv / dhv
+        bad = ~((t_new > la) & (t_new < ha) & (dhv > 0.0))
         fp = (la * hha - ha * hla) / (hha - hla)
         fp = np.where((fp > la) & (fp < ha), fp, np.sqrt(la * ha))
         t_new = np.where(bad, fp, t_new)
-        done = (np.abs(t_new - ta) <= 1e-13 * ta) | (ha - la <= 1e-13 * ha) | (h == 0.0)
+        done = (np.abs(t_new - ta) <= 1e-13 * ta) | (ha - la <= 1e-13 * ha) | (hv == 0.0)
         t[act], lo[act], hi[act], hlo[act], hhi[act] = t_new, la, ha, hla, hha
         act = act[~done]
     return t, ok
