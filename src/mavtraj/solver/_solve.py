@@ -511,21 +511,12 @@ class _Case:
                     "(every longer flight is cheaper); give duration_s"
                 ),
             )
-        p0, v0, pf, vf, m = self.p0, self.v0, self.pf, self.vf, self.m
-        n = 0
-
-        def hd(tf: float) -> tuple[float, float]:
-            nonlocal n
-            n += 1
-            h, dh = exact_hamiltonian_dt(p0, v0, pf, vf, m, kd, tf)
-            return h + c, dh
-
         guess = self.drag_free_guess()
         if kd > 0.0:
             t3 = self.theorem3(kd)
             if t3 is not None and t3 * kd / m > LONG_HAUL_MIN_Q:
                 guess = max(guess, t3)
-        tf = _newton_root(hd, guess)
+        tf, n = _exact_root(self.p0, self.v0, self.pf, self.vf, self.m, kd, c, guess)
         if tf is None:
             return None, n, "no finite optimal duration found (dJ/dtf does not change sign)"
         return tf, n, ""
@@ -570,6 +561,21 @@ def _quartic_root(a: float, b: float, d: float) -> float:
         if step <= 1e-7 * t:
             break
     return float(t)
+
+
+def _exact_root(
+    p0: Vec3, v0: Vec3, pf: Vec3, vf: Vec3, m: float, kd: float, c: float, guess: float
+) -> tuple[float | None, int]:
+    """The free-time optimum at fixed kd: root of dJ/dtf = H_u(tf) + c; (tf, evaluations)."""
+    n = 0
+
+    def hd(tf: float) -> tuple[float, float]:
+        nonlocal n
+        n += 1
+        h, dh = exact_hamiltonian_dt(p0, v0, pf, vf, m, kd, tf)
+        return h + c, dh
+
+    return _newton_root(hd, guess), n
 
 
 def _newton_root(hd: Any, guess: float) -> float | None:
@@ -768,15 +774,7 @@ def _fast_free(
         t3 = 2.0 / alpha + kd * math.sqrt(b2 / (2.0 * c))
         if t3 * alpha > LONG_HAUL_MIN_Q:
             return None
-    n = 0
-
-    def hd(tf: float) -> tuple[float, float]:
-        nonlocal n
-        n += 1
-        h, dh = exact_hamiltonian_dt(p0, v0, pf, vf, m, kd, tf)
-        return h + c, dh
-
-    tf = _newton_root(hd, guess)
+    tf, n = _exact_root(p0, v0, pf, vf, m, kd, c, guess)
     if tf is None:
         return None
     sol = _fast_exact(start, goal, vehicle, tf, m, kd, method, t_start)
