@@ -514,7 +514,7 @@ class _Case:
         guess = self.drag_free_guess()
         if kd > 0.0:
             t3 = self.theorem3(kd)
-            if t3 is not None and t3 * kd / m > LONG_HAUL_MIN_Q:
+            if t3 is not None and t3 * kd / self.m > LONG_HAUL_MIN_Q:
                 guess = max(guess, t3)
         tf, n = _exact_root(self.p0, self.v0, self.pf, self.vf, self.m, kd, c, guess)
         if tf is None:
