@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 from sitl_mocks.options import VehicleParams
 
-__all__ = ["ControllerGains", "Target", "VehicleSim", "hold_target"]
+__all__ = ["ControllerGains", "Target", "VehicleSim", "gains_for", "hold_target"]
 
 NAN = math.nan
 
@@ -62,6 +62,18 @@ class ControllerGains:
     min_thrust_fraction: float = 0.12  # of weight: rotors cannot pull down
 
 
+def gains_for(params: VehicleParams) -> ControllerGains:
+    """Default gains scaled to the vehicle's thrust lag (a slow rotor gets a slower loop,
+    as an autopilot tuned for it would): same damping, bandwidth <= ~0.3 / lag."""
+    base = ControllerGains()
+    k = min(1.0, 0.3 / params.thrust_time_constant_s / base.velocity_p_1_s)
+    return ControllerGains(
+        position_p_1_s=base.position_p_1_s * k,
+        velocity_p_1_s=base.velocity_p_1_s * k,
+        velocity_i_1_s2=base.velocity_i_1_s2 * k * k,
+    )
+
+
 def _wrap_pi(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
@@ -79,7 +91,7 @@ class VehicleSim:
         ground_down_m: float | None = None,
     ) -> None:
         self.params = params
-        self.gains = gains or ControllerGains()
+        self.gains = gains or gains_for(params)
         self.rng = rng
         self.ground_down_m = (
             ground_down_m if ground_down_m is not None else (0.0 if airborne else position_ned_m[2])

@@ -1,0 +1,61 @@
+"""Options, vehicle profiles and connection strings of sitl_mocks."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from sitl_mocks import Faults, MockConfigError, MockOptions, ScheduledFault, load_vehicle
+from sitl_mocks.link import parse_link
+
+
+def test_builtin_vehicle_is_the_small_quad() -> None:
+    v = load_vehicle(None)
+    assert v.mass_kg == pytest.approx(1.388)
+    assert v.max_thrust_n > v.mass_kg * v.gravity_m_s2
+
+
+def test_profiles_load_vehicle_and_mock_tables() -> None:
+    p4 = load_vehicle("configs/vehicles/dji_phantom4pro.toml")
+    assert (p4.mass_kg, p4.drag_kg_s, p4.max_tilt_deg) == (1.388, 0.08, 35.0)
+    heli = load_vehicle("configs/vehicles/sikorsky_firefly.toml")
+    assert heli.mass_kg == 930.0 and heli.thrust_time_constant_s == 0.3
+
+
+def test_unknown_mock_key_is_named(tmp_path: Path) -> None:
+    path = tmp_path / "v.toml"
+    path.write_text("[vehicle]\nmass_kg = 2.0\nmax_thrust_n = 50.0\n[mock]\nmax_tilt = 30\n")
+    with pytest.raises(MockConfigError, match="'max_tilt'"):
+        load_vehicle(path)
+
+
+def test_bad_profile_values_are_named(tmp_path: Path) -> None:
+    path = tmp_path / "v.toml"
+    path.write_text("[vehicle]\nmass_kg = 10.0\nmax_thrust_n = 50.0\n")
+    with pytest.raises(MockConfigError, match="cannot lift"):
+        load_vehicle(path)
+    with pytest.raises(MockConfigError, match="cannot read"):
+        load_vehicle(tmp_path / "missing.toml")
+
+
+def test_options_and_faults_validate() -> None:
+    with pytest.raises(MockConfigError, match="speedup"):
+        MockOptions(speedup=0.0)
+    with pytest.raises(MockConfigError, match="loss_up"):
+        Faults(loss_up=1.5)
+    with pytest.raises(MockConfigError, match="unknown fault kind"):
+        ScheduledFault(1.0, "meteor")
+    assert Faults(schedule=(ScheduledFault(1.0, "reboot"),)).schedule[0].kind == "reboot"
+
+
+def test_links_are_loopback_only_unless_allowed() -> None:
+    assert parse_link("udpin:127.0.0.1:0", False).kind == "udpin"
+    assert parse_link("tcpin:localhost:5760", False).port == 5760
+    with pytest.raises(MockConfigError, match="loopback"):
+        parse_link("udpin:0.0.0.0:14540", False)
+    assert parse_link("udpin:0.0.0.0:14540", True).host == "0.0.0.0"
+    with pytest.raises(MockConfigError, match="expected"):
+        parse_link("serial:/dev/ttyS0", False)
+    with pytest.raises(MockConfigError, match="needs a port"):
+        parse_link("udpout:127.0.0.1:0", False)
