@@ -450,6 +450,9 @@ class MockAutopilot:
 
     @property
     def ready(self) -> bool:
+        """Armable / position estimate available (at once when started airborne)."""
+        if self.options.start_airborne and self._boot_t_s == 0.0:
+            return True
         return self._t_s - self._boot_t_s >= self.ready_delay_s
 
     def send(self, msg: Any) -> None:

@@ -359,12 +359,12 @@ class Px4Mock(MockAutopilot):
         m = self.m
         if main != _MAIN_AUTO:
             sub = 0
-        name = _MODE_BY_CODE.get((main, sub))
-        if name is None:
-            return m.MAV_RESULT_UNSUPPORTED
         if self.faults.refuse_mode:
             self.statustext("Mode change denied (injected fault)", m.MAV_SEVERITY_CRITICAL)
             return m.MAV_RESULT_DENIED
+        name = _MODE_BY_CODE.get((main, sub))
+        if name is None:
+            return m.MAV_RESULT_UNSUPPORTED
         if name == "OFFBOARD":
             if self.armed and not self._stream_live():
                 self.statustext(
