@@ -1,3 +1,5 @@
+# mypy: disable-error-code="no-any-return"
+# (pymavlink enums are untyped module attributes: every MAV_RESULT_* is Any to mypy)
 """ArduPilot-Copter-like mock autopilot (GUIDED rules as ArduCopter master, 2025).
 
 HEARTBEAT.custom_mode is the Copter mode number (STABILIZE 0, ALT_HOLD 2, AUTO 3,
@@ -223,9 +225,10 @@ class ArduPilotMock(MockAutopilot):
         m = self.m
         p, v, a = self._gt_p, self._gt_v, self._gt_a
         mask = m.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+        yaw = self._gt_yaw if math.isfinite(self._gt_yaw) else self.sim.yaw_rad
         return m.MAVLink_position_target_local_ned_message(
             self.boot_time_ms(), m.MAV_FRAME_LOCAL_NED, mask, p[0], p[1], p[2], v[0], v[1], v[2],
-            a[0], a[1], a[2], self._gt_yaw if math.isfinite(self._gt_yaw) else self.sim.yaw_rad, 0.0,
+            a[0], a[1], a[2], yaw, 0.0,
         )  # fmt: skip
 
     def _msg_autopilot_version(self) -> Any:

@@ -1,3 +1,5 @@
+# mypy: disable-error-code="no-any-return"
+# (pymavlink enums are untyped module attributes: every MAV_RESULT_* is Any to mypy)
 """The shared machinery of the mock autopilots: clock, sim loop, telemetry scheduler,
 command/parameter protocol, fault schedule. PX4 and ArduPilot rules live in subclasses.
 
@@ -913,7 +915,7 @@ class MockAutopilot:
 
 def iparam(x: float, default: int = 0) -> int:
     """A command parameter as an int; NaN/inf (MAVSDK sends NaN for unused) -> default."""
-    return int(round(x)) if math.isfinite(x) else default
+    return round(x) if math.isfinite(x) else default
 
 
 def _param_id(raw: Any) -> str:

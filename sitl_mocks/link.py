@@ -10,6 +10,7 @@ last heard from), ``udpout:HOST:PORT`` (send to HOST:PORT from an ephemeral port
 from __future__ import annotations
 
 import collections
+import contextlib
 import ipaddress
 import logging
 import random
@@ -169,10 +170,8 @@ class LinkEndpoint:
     def close(self) -> None:
         for s in (self._sock, self._listen):
             if s is not None:
-                try:
+                with contextlib.suppress(OSError):
                     s.close()
-                except OSError:  # pragma: no cover - best effort
-                    pass
         self._sock = None
         self._listen = None
         if self._record is not None:
@@ -186,10 +185,8 @@ class LinkEndpoint:
 
     def _drop_tcp(self) -> None:
         if self._sock is not None:
-            try:
+            with contextlib.suppress(OSError):
                 self._sock.close()
-            except OSError:  # pragma: no cover
-                pass
         self._sock = None
         self._parser = self._new_mav()
         self.counters["tcp_disconnects"] += 1

@@ -69,7 +69,8 @@ class VehicleParams:
         weight_n = self.mass_kg * self.gravity_m_s2
         if self.max_thrust_n <= weight_n:
             raise MockConfigError(
-                f"vehicle max_thrust_n={self.max_thrust_n!r} N cannot lift its weight {weight_n:.1f} N"
+                f"vehicle max_thrust_n={self.max_thrust_n!r} N cannot lift "
+                f"its weight {weight_n:.1f} N"
             )
 
 

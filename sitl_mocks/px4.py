@@ -1,3 +1,5 @@
+# mypy: disable-error-code="no-any-return"
+# (pymavlink enums are untyped module attributes: every MAV_RESULT_* is Any to mypy)
 """PX4-like mock autopilot (offboard rules as PX4 main, Feb 2025, behaved in SITL/SIH).
 
 Modes (HEARTBEAT.custom_mode = main << 16 | sub << 24): POSCTL (3), ALTCTL (2),

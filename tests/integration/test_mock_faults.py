@@ -71,8 +71,8 @@ def test_latency_delays_both_directions(mav_client) -> None:  # type: ignore[no-
 
 def test_gusts_push_the_vehicle_and_are_seeded() -> None:
     def excursion(seed: int, gust_m_s: float) -> float:
-        mock = _px4(Faults(gust_m_s=gust_m_s), MockOptions(seed=seed, start_airborne=True,
-                                                           start_position_ned_m=(0, 0, -10)))  # fmt: skip
+        opts = MockOptions(seed=seed, start_airborne=True, start_position_ned_m=(0, 0, -10))
+        mock = _px4(Faults(gust_m_s=gust_m_s), opts)
         try:
             worst = 0.0
             for _ in range(500):
