@@ -23,6 +23,9 @@ from pymavlink import mavutil
 from sitl_mocks import ArduPilotMock, MockAutopilot, MockOptions, Px4Mock
 
 M = mavutil.mavlink
+POS_VEL_ACC_MASK = (
+    M.POSITION_TARGET_TYPEMASK_YAW_IGNORE | M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+)
 
 
 def _thread_cpu_s(thread: threading.Thread) -> float:
@@ -49,8 +52,7 @@ def run(mock_cls: type[MockAutopilot], speedup: float, seconds: float) -> dict[s
         while (now := time.perf_counter()) - wall0 < seconds:
             if now >= next_sp:
                 client.mav.set_position_target_local_ned_send(
-                    0, 1, 1, M.MAV_FRAME_LOCAL_NED,
-                    M.POSITION_TARGET_TYPEMASK_YAW_IGNORE | M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
+                    0, 1, 1, M.MAV_FRAME_LOCAL_NED, POS_VEL_ACC_MASK,
                     0, 0, -5, 0, 0, 0, 0, 0, 0, 0, 0,
                 )  # fmt: skip
                 next_sp += 0.02

@@ -559,6 +559,8 @@ class MockAutopilot:
         self._counters["commands"] += 1
         self._counters[f"cmd_{command}"] += 1
         result: int | None
+        if command in (m.MAV_CMD_SET_MESSAGE_INTERVAL, m.MAV_CMD_REQUEST_MESSAGE):
+            self._counters[f"cmd_{command}_msg_{iparam(p[0])}"] += 1
         if command == m.MAV_CMD_SET_MESSAGE_INTERVAL:
             result = self._cmd_set_message_interval(iparam(p[0]), p[1])
         elif command == m.MAV_CMD_REQUEST_MESSAGE:
