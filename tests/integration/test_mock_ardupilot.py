@@ -288,6 +288,20 @@ def test_set_mode_message_and_request_data_stream(ap: ArduPilotMock, mav_client)
     assert 23 <= n <= 27
 
 
+def test_threaded_speedup_flight_over_tcp(mav_client) -> None:  # type: ignore[no-untyped-def]
+    with ArduPilotMock(options=MockOptions(speedup=5.0)) as mock:
+        client = mav_client(mock)
+        client.wait_msg("EKF_STATUS_REPORT", lambda m: m.flags & M.EKF_POS_HORIZ_ABS, 5.0)
+        client.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, GUIDED)
+        assert client.wait_ack(M.MAV_CMD_DO_SET_MODE).result == M.MAV_RESULT_ACCEPTED
+        client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        assert client.wait_ack(M.MAV_CMD_COMPONENT_ARM_DISARM).result == M.MAV_RESULT_ACCEPTED
+        client.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0)
+        assert client.wait_ack(M.MAV_CMD_NAV_TAKEOFF).result == M.MAV_RESULT_ACCEPTED
+        lpos = client.wait_msg("LOCAL_POSITION_NED", lambda m: m.z < -2.9, timeout_s=3.0)
+        assert lpos.time_boot_ms / 1000.0 == pytest.approx(mock.now(), abs=0.5)
+
+
 def test_second_tcp_client_waits_while_first_connected(ap: ArduPilotMock, mav_client) -> None:  # type: ignore[no-untyped-def]
     first = mav_client(ap)
     first.pump(0.2)

@@ -214,6 +214,20 @@ def test_set_message_interval_and_request_message(px4: Px4Mock, mav_client) -> N
     assert client.wait_ack(M.MAV_CMD_DO_FLIGHTTERMINATION).result == M.MAV_RESULT_UNSUPPORTED
 
 
+def test_command_int_is_handled_like_command_long(px4: Px4Mock, mav_client) -> None:  # type: ignore[no-untyped-def]
+    client = _connect(px4, mav_client)
+    client.conn.mav.command_int_send(
+        1, 1, M.MAV_FRAME_GLOBAL, M.MAV_CMD_DO_SET_MODE, 0, 0,
+        M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 3, 0, 0, 0, 0, 0.0,
+    )  # fmt: skip
+    assert client.wait_ack(M.MAV_CMD_DO_SET_MODE).result == M.MAV_RESULT_ACCEPTED
+    assert px4.truth().mode == "POSCTL"
+    client.conn.mav.command_long_send(2, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0)
+    got = client.pump(0.1)  # addressed to system 2: ignored, no ACK
+    assert not any(m.get_type() == "COMMAND_ACK" for m in got)
+    assert px4.truth().mode == "POSCTL"
+
+
 def test_timesync_reply_uses_sim_clock(px4: Px4Mock, mav_client) -> None:  # type: ignore[no-untyped-def]
     client = _connect(px4, mav_client)
     client.conn.mav.timesync_send(0, 123456789)
