@@ -329,7 +329,10 @@ class ArduPilotMock(MockAutopilot):
         vel[0], vel[1] = rot(vel[0], vel[1])
         acc = [msg.afx, msg.afy, msg.afz]
         acc[0], acc[1] = rot(acc[0], acc[1])
-        if not all(math.isfinite(x) for x in (*vel, *acc)):
+        used = (
+            ([] if pos_ignore else pos) + ([] if vel_ignore else vel) + ([] if acc_ignore else acc)
+        )
+        if not all(math.isfinite(x) for x in used):
             self._guided_stop()
             return
         zero = [0.0, 0.0, 0.0]

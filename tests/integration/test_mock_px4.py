@@ -214,6 +214,39 @@ def test_set_message_interval_and_request_message(px4: Px4Mock, mav_client) -> N
     assert client.wait_ack(M.MAV_CMD_DO_FLIGHTTERMINATION).result == M.MAV_RESULT_UNSUPPORTED
 
 
+def test_sys_status_matches_px4_sih_and_prearm_bit(px4: Px4Mock, mav_client) -> None:  # type: ignore[no-untyped-def]
+    client = mav_client(px4)
+    client.heartbeat()
+    early = client.wait_msg("SYS_STATUS")
+    assert not early.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK
+    client.pump(1.2)
+    ss = client.wait_msg("SYS_STATUS")
+    assert ss.onboard_control_sensors_present == 50348077  # what PX4 SIH reported
+    assert ss.onboard_control_sensors_enabled == 50413613
+    assert ss.onboard_control_sensors_health == 857786431
+    client.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6)
+    client.wait_ack(M.MAV_CMD_DO_SET_MODE)
+    client.pump(0.6)
+    ss = client.wait_msg("SYS_STATUS")  # OFFBOARD without a stream: not armable
+    assert not ss.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK
+    assert client.wait_msg("GPS_RAW_INT").fix_type >= M.GPS_FIX_TYPE_3D_FIX
+    assert client.wait_msg("HOME_POSITION", timeout_s=2.5) is not None
+
+
+def test_nan_and_inf_setpoints_do_not_crash(px4: Px4Mock, mav_client) -> None:  # type: ignore[no-untyped-def]
+    client = _connect(px4, mav_client)
+    _airborne_offboard(client, -5.0)
+    nan, inf = math.nan, math.inf
+    for _ in range(50):
+        client.setpoint((nan, 0.0, -5.0), (inf, 0.0, 0.0), (nan, nan, nan))
+        client.pump(0.02)
+    tr = px4.truth()
+    assert px4.stats().get("handler_errors", 0) == 0
+    assert all(math.isfinite(x) for x in tr.position_ned_m)
+    client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, nan, nan)
+    assert client.wait_ack(M.MAV_CMD_COMPONENT_ARM_DISARM) is not None
+
+
 def test_command_int_is_handled_like_command_long(px4: Px4Mock, mav_client) -> None:  # type: ignore[no-untyped-def]
     client = _connect(px4, mav_client)
     client.conn.mav.command_int_send(
@@ -310,14 +343,14 @@ def test_udpout_link_sends_to_a_listening_client() -> None:
         listener.close()
 
 
-def test_speedup_threaded_clock_runs_faster_than_wall(mav_client) -> None:  # type: ignore[no-untyped-def]
+def test_speedup_threaded_clock_runs_faster_than_wall() -> None:
     import time
 
     with Px4Mock(options=MockOptions(speedup=10.0)) as mock:
         t0_wall = time.monotonic()
-        mock.wait_until(lambda t: t.sim_time_s >= 2.0, timeout_s=5.0)
+        mock.wait_until(lambda t: t.sim_time_s >= 2.0, timeout_s=10.0)
         wall = time.monotonic() - t0_wall
-        assert wall < 1.5  # 2 s of sim in well under 2 s of wall time
+        assert 2.0 / wall > 2.0  # requested 10x; any loaded machine still beats 2x
 
 
 @pytest.mark.realtime
