@@ -119,6 +119,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             record_path=args.record,
             allow_remote=args.allow_remote,
             early_mode_override_s=3.0 if args.autopilot == "ardupilot" else 0.0,
+            clock_starts_on_connect=args.autopilot == "ardupilot",
         )
         faults = Faults(
             loss_up=args.loss_up,

@@ -355,10 +355,20 @@ class MockAutopilot:
                     if self._stop_event.is_set():
                         return
                 with self._lock:
+                    if self._waiting_for_peer():
+                        wall0, ticks = time.perf_counter(), 0  # the clock has not started
+                        continue
                     self._tick()
         except Exception:  # pragma: no cover - a crash here must be loud
             log.exception("%s mock sim loop crashed", self.AUTOPILOT_NAME)
             raise
+
+    def _waiting_for_peer(self) -> bool:
+        """clock_starts_on_connect: hold sim time at 0 until a peer has connected."""
+        if not self.options.clock_starts_on_connect or self._t_s > 0.0 or self._link is None:
+            return False
+        self._service_input()  # accepts a TCP client / hears a UDP peer
+        return not self._link.connected
 
     def _service_input(self) -> None:
         link = self._link

@@ -145,6 +145,7 @@ class MockOptions:
     allow_remote: bool = False
     spool_up_s: float = 0.3  # PX4: motors ramp to full authority over this time after arming
     early_mode_override_s: float = 0.0  # ArduPilot: GUIDED set before this is reverted by RC
+    clock_starts_on_connect: bool = False  # like ArduPilot SITL: sim time waits for a peer
     home_lat_deg: float = 47.397742  # PX4 SITL's default home (Zurich)
     home_lon_deg: float = 8.545594
     home_alt_m: float = 488.0  # AMSL of the local origin's ground

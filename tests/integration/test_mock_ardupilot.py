@@ -302,6 +302,18 @@ def test_threaded_speedup_flight_over_tcp(mav_client) -> None:  # type: ignore[n
         assert lpos.time_boot_ms / 1000.0 == pytest.approx(mock.now(), abs=0.5)
 
 
+def test_clock_starts_when_the_client_connects(mav_client) -> None:  # type: ignore[no-untyped-def]
+    import time
+
+    with ArduPilotMock(options=MockOptions(speedup=5.0, clock_starts_on_connect=True)) as mock:
+        time.sleep(0.3)  # 1.5 s of sim time, if the clock ran
+        assert mock.sim_time_s() == 0.0
+        client = mav_client(mock)
+        mock.wait_until(lambda t: t.sim_time_s > 0.5, timeout_s=5.0)
+        hb = client.wait_msg("HEARTBEAT", timeout_s=2.0)
+        assert hb.autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA
+
+
 def test_second_tcp_client_waits_while_first_connected(ap: ArduPilotMock, mav_client) -> None:  # type: ignore[no-untyped-def]
     first = mav_client(ap)
     first.pump(0.2)
