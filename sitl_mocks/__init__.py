@@ -19,6 +19,7 @@ from sitl_mocks.options import (
     VehicleParams,
     load_vehicle,
 )
+from sitl_mocks.process import MockProcess
 from sitl_mocks.px4 import PX4_MODES, Px4Mock
 
 __all__ = [
@@ -30,6 +31,7 @@ __all__ = [
     "MockAutopilot",
     "MockConfigError",
     "MockOptions",
+    "MockProcess",
     "Px4Mock",
     "ScheduledFault",
     "Truth",

@@ -94,6 +94,21 @@ def build_parser() -> argparse.ArgumentParser:
             default=[],
             help=f"scheduled fault KIND@T[:n=,e=,d=,duration=,mode=]; KIND in {FAULT_KINDS}",
         )
+        p.add_argument(
+            "--spool-up", type=float, default=0.3, help="s to full thrust after arming (PX4)"
+        )
+        p.add_argument(
+            "--early-override",
+            type=float,
+            default=3.0 if name == "ardupilot" else 0.0,
+            help="a mode set before this sim time is reverted by the RC switch (ArduPilot)",
+        )
+        p.add_argument(
+            "--clock-on-connect",
+            action=argparse.BooleanOptionalAction,
+            default=name == "ardupilot",
+            help="hold sim time at 0 until the first client connects (like ArduPilot SITL)",
+        )
         p.add_argument("--system-id", type=int, default=1)
         p.add_argument("--allow-remote", action="store_true", help="allow a non-loopback host")
         p.add_argument("--quiet", action="store_true", help="no periodic status lines")
@@ -118,8 +133,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             wind_ned_m_s=args.wind,
             record_path=args.record,
             allow_remote=args.allow_remote,
-            early_mode_override_s=3.0 if args.autopilot == "ardupilot" else 0.0,
-            clock_starts_on_connect=args.autopilot == "ardupilot",
+            spool_up_s=args.spool_up,
+            early_mode_override_s=args.early_override,
+            clock_starts_on_connect=args.clock_on_connect,
         )
         faults = Faults(
             loss_up=args.loss_up,

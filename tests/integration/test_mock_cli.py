@@ -93,3 +93,33 @@ def test_cli_rejects_bad_arguments(capsys: pytest.CaptureFixture[str]) -> None:
     assert exc.value.code == 2
     with pytest.raises(SystemExit):
         main(["ardupilot", "--wind", "1,2"])
+
+
+def test_mock_process_api_with_faults_round_trips_through_the_cli() -> None:
+    from sitl_mocks import Faults, MockOptions, MockProcess, ScheduledFault
+
+    opts = MockOptions(speedup=4.0, start_airborne=True, start_position_ned_m=(0.0, 0.0, -5.0))
+    faults = Faults(schedule=(ScheduledFault(1.0, "pilot_takeover", mode="POSCTL"),))
+    with MockProcess("px4", options=opts, faults=faults) as proc:
+        assert proc.link_description.startswith("udpin:127.0.0.1:")
+        client = mavutil.mavlink_connection(f"udpout:127.0.0.1:{proc.port}", source_system=245)
+        try:
+            client.mav.heartbeat_send(
+                M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_INVALID, 0, 0, 0
+            )
+            hb = client.recv_match(
+                type="HEARTBEAT", blocking=True, timeout=5.0,
+                condition=f"HEARTBEAT.custom_mode == {3 << 16}",
+            )  # fmt: skip
+            assert hb is not None  # POSCTL after the scheduled pilot takeover
+            assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED  # started airborne, armed
+        finally:
+            client.close()
+    assert proc.stop() == 0
+
+
+def test_mock_process_reports_a_start_failure() -> None:
+    from sitl_mocks import MockConfigError, MockOptions, MockProcess
+
+    with pytest.raises(MockConfigError, match="loopback"):
+        MockProcess("px4", link="udpin:192.0.2.1:1", options=MockOptions()).start()
