@@ -160,7 +160,7 @@ class Px4Mock(MockAutopilot):
         return self._stream_live() and self._t_s - self._stream_start_s >= STREAM_ESTABLISHED_S
 
     def _armable(self) -> bool:
-        if not self.ready:
+        if not self.ready or self._mode in ("LAND", "RTL"):
             return False
         if self._mode == "OFFBOARD" and not self._stream_established():
             return False
@@ -475,8 +475,10 @@ class Px4Mock(MockAutopilot):
                 self._failsafe = True
         if self._mode == "TAKEOFF":
             p = self.sim.estimated_position_ned_m()
-            if abs(p[2] - self._takeoff_down_m) < 0.2:
+            if abs(p[2] - self._takeoff_down_m) < 0.1:
+                h = self._hold_pos
                 self._set_mode("HOLD")
+                self._hold_pos = (h[0], h[1], self._takeoff_down_m)  # loiter at takeoff alt
         if self._mode == "RTL" and self._rtl_phase == "return":
             p = self.sim.estimated_position_ned_m()
             h = self.home_ned_m()

@@ -114,3 +114,32 @@ def test_mavsdk_flies_pos_vel_acc_offboard_and_client_loss_leaves_offboard(px4: 
     px4.wait_until(lambda t: t.mode != "OFFBOARD", timeout_s=3.0)
     assert time.monotonic() - t_destroy < 1.0 + 0.5
     assert px4.truth().mode == "POSCTL"
+
+
+def test_mavsdk_action_takeoff_and_land_at_2x() -> None:
+    with Px4Mock(options=MockOptions(speedup=2.0)) as mock:
+        sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER))
+        plugins: list = []  # type: ignore[type-arg]
+        try:
+            sdk.add_any_connection(f"udpout://127.0.0.1:{mock.port}")
+            system = sdk.first_autopilot(10.0)
+            assert system is not None
+            telemetry, action = Telemetry(system), Action(system)
+            plugins += [action, telemetry, system]
+            _wait(telemetry.health_all_ok, 10.0, "health_all_ok")
+            action.set_takeoff_altitude(4.0)  # PARAM_SET MIS_TAKEOFF_ALT
+            assert mock.param("MIS_TAKEOFF_ALT") == pytest.approx(4.0)
+            action.arm()
+            action.takeoff()
+            tr = mock.wait_until(lambda t: t.mode == "HOLD" and not t.landed, timeout_s=10.0)
+            time.sleep(1.0)
+            assert mock.truth().position_ned_m[2] == pytest.approx(-4.0, abs=0.15)
+            _wait(lambda: telemetry.flight_mode() == FlightMode.HOLD, 3.0, "HOLD in MAVSDK")
+            action.land()
+            tr = mock.wait_until(lambda t: not t.armed, timeout_s=15.0)
+            assert tr.landed and tr.position_ned_m[2] == pytest.approx(0.0, abs=1e-6)
+            _wait(lambda: not telemetry.armed(), 3.0, "MAVSDK to see the vehicle disarmed")
+        finally:
+            for plugin in plugins:
+                plugin.destroy()
+            sdk.destroy()
