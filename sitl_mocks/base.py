@@ -1,3 +1,5 @@
+# mypy: disable-error-code="no-any-return"
+# (pymavlink enums are untyped module attributes: every MAV_RESULT_* is Any to mypy)
 """The shared machinery of the mock autopilots: clock, sim loop, telemetry scheduler,
 command/parameter protocol, fault schedule. PX4 and ArduPilot rules live in subclasses.
 
@@ -353,10 +355,20 @@ class MockAutopilot:
                     if self._stop_event.is_set():
                         return
                 with self._lock:
+                    if self._waiting_for_peer():
+                        wall0, ticks = time.perf_counter(), 0  # the clock has not started
+                        continue
                     self._tick()
         except Exception:  # pragma: no cover - a crash here must be loud
             log.exception("%s mock sim loop crashed", self.AUTOPILOT_NAME)
             raise
+
+    def _waiting_for_peer(self) -> bool:
+        """clock_starts_on_connect: hold sim time at 0 until a peer has connected."""
+        if not self.options.clock_starts_on_connect or self._t_s > 0.0 or self._link is None:
+            return False
+        self._service_input()  # accepts a TCP client / hears a UDP peer
+        return not self._link.connected
 
     def _service_input(self) -> None:
         link = self._link
@@ -450,6 +462,9 @@ class MockAutopilot:
 
     @property
     def ready(self) -> bool:
+        """Armable / position estimate available (at once when started airborne)."""
+        if self.options.start_airborne and self._boot_t_s == 0.0:
+            return True
         return self._t_s - self._boot_t_s >= self.ready_delay_s
 
     def send(self, msg: Any) -> None:
@@ -554,6 +569,8 @@ class MockAutopilot:
         self._counters["commands"] += 1
         self._counters[f"cmd_{command}"] += 1
         result: int | None
+        if command in (m.MAV_CMD_SET_MESSAGE_INTERVAL, m.MAV_CMD_REQUEST_MESSAGE):
+            self._counters[f"cmd_{command}_msg_{iparam(p[0])}"] += 1
         if command == m.MAV_CMD_SET_MESSAGE_INTERVAL:
             result = self._cmd_set_message_interval(iparam(p[0]), p[1])
         elif command == m.MAV_CMD_REQUEST_MESSAGE:
@@ -910,7 +927,7 @@ class MockAutopilot:
 
 def iparam(x: float, default: int = 0) -> int:
     """A command parameter as an int; NaN/inf (MAVSDK sends NaN for unused) -> default."""
-    return int(round(x)) if math.isfinite(x) else default
+    return round(x) if math.isfinite(x) else default
 
 
 def _param_id(raw: Any) -> str:

@@ -1,3 +1,5 @@
+# mypy: disable-error-code="no-any-return"
+# (pymavlink enums are untyped module attributes: every MAV_RESULT_* is Any to mypy)
 """PX4-like mock autopilot (offboard rules as PX4 main, Feb 2025, behaved in SITL/SIH).
 
 Modes (HEARTBEAT.custom_mode = main << 16 | sub << 24): POSCTL (3), ALTCTL (2),
@@ -158,7 +160,7 @@ class Px4Mock(MockAutopilot):
         return self._stream_live() and self._t_s - self._stream_start_s >= STREAM_ESTABLISHED_S
 
     def _armable(self) -> bool:
-        if not self.ready:
+        if not self.ready or self._mode in ("LAND", "RTL"):
             return False
         if self._mode == "OFFBOARD" and not self._stream_established():
             return False
@@ -359,12 +361,12 @@ class Px4Mock(MockAutopilot):
         m = self.m
         if main != _MAIN_AUTO:
             sub = 0
-        name = _MODE_BY_CODE.get((main, sub))
-        if name is None:
-            return m.MAV_RESULT_UNSUPPORTED
         if self.faults.refuse_mode:
             self.statustext("Mode change denied (injected fault)", m.MAV_SEVERITY_CRITICAL)
             return m.MAV_RESULT_DENIED
+        name = _MODE_BY_CODE.get((main, sub))
+        if name is None:
+            return m.MAV_RESULT_UNSUPPORTED
         if name == "OFFBOARD":
             if self.armed and not self._stream_live():
                 self.statustext(
@@ -473,8 +475,10 @@ class Px4Mock(MockAutopilot):
                 self._failsafe = True
         if self._mode == "TAKEOFF":
             p = self.sim.estimated_position_ned_m()
-            if abs(p[2] - self._takeoff_down_m) < 0.2:
+            if abs(p[2] - self._takeoff_down_m) < 0.1:
+                h = self._hold_pos
                 self._set_mode("HOLD")
+                self._hold_pos = (h[0], h[1], self._takeoff_down_m)  # loiter at takeoff alt
         if self._mode == "RTL" and self._rtl_phase == "return":
             p = self.sim.estimated_position_ned_m()
             h = self.home_ned_m()
