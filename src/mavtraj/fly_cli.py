@@ -77,6 +77,8 @@ def make_link(args: argparse.Namespace, kind: AutopilotKind) -> AutopilotLink:
     if args.backend == "mavsdk":
         if kind is not AutopilotKind.PX4:
             raise InvalidInputError("--backend mavsdk supports --autopilot px4 only")
+        if args.record:
+            raise InvalidInputError("--record needs --backend pymavlink (MAVSDK owns its socket)")
         mavsdk_link: Any = importlib.import_module("mavtraj.link.mavsdk_link")
         link: AutopilotLink = mavsdk_link.MavsdkLink(args.connect, system_id=args.system_id)
         return link

@@ -94,8 +94,14 @@ def test_silent_autopilot_times_out(capsys):
 
 @pytest.mark.parametrize(
     "argv",
-    [["--to", "1,2"], ["--to", "1,2,nan"], ["--to", "1,0,-2", "--rate", "5"]],
-    ids=["short-goal", "nan-goal", "rate-too-low"],
+    [
+        ["--to", "1,2"],
+        ["--to", "1,2,nan"],
+        ["--to", "1,0,-2", "--rate", "5"],
+        ["--to", "1,0,-2", "--backend", "mavsdk", "--record", "x.tlog"],
+        ["--to", "1,0,-2", "--vehicle", "no/such/profile.toml"],
+    ],
+    ids=["short-goal", "nan-goal", "rate-too-low", "mavsdk-record", "missing-profile"],
 )
 def test_bad_input_exit_2(argv, capsys):
     rc = main(["fly", "--connect", "udpout:127.0.0.1:9", "--autopilot", "px4", *argv])
