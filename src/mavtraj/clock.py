@@ -164,9 +164,15 @@ class AutopilotClock:
     setpoint deadlines and telemetry stamps are then on the autopilot's own seconds.
     """
 
+    #: a refit moves the clock by at most this fraction of the elapsed time (slewing, so a new
+    #: fit does not show up as setpoint-interval jitter); larger errors than JUMP_S jump.
+    SLEW_FRACTION = 0.05
+    JUMP_S = 0.5
+
     def __init__(self, sync: TimeSync) -> None:
         self._sync = sync
         self._last = float("-inf")
+        self._last_local: float | None = None
         self._lock = threading.Lock()
 
     @property
@@ -183,11 +189,21 @@ class AutopilotClock:
         return offset + rate * local_s
 
     def now(self) -> float:
-        t = self._raw(time.monotonic())
+        local = time.monotonic()
+        target = self._raw(local)
+        rate = self.rate
         with self._lock:
-            if t < self._last:
-                t = self._last  # a refit must never make time run backwards
-            self._last = t
+            if self._last_local is None or abs(target - self._last) > self.JUMP_S + rate * (
+                local - self._last_local
+            ):
+                t = target  # first call, or far off (reboot, long stall): jump
+            else:
+                step = rate * (local - self._last_local)
+                predicted = self._last + step
+                max_fix = self.SLEW_FRACTION * step
+                t = predicted + min(max(target - predicted, -max_fix), max_fix)
+            t = max(t, self._last)  # never backwards
+            self._last, self._last_local = t, local
             return t
 
     def sleep_until(self, t_s: float) -> None:

@@ -11,7 +11,8 @@ from mavtraj.link.base import AutopilotKind
 from mavtraj.link.mavlink_link import MavlinkLink
 from mavtraj.solver import Vehicle
 
-SPEEDUP = 4.0  # mock sim time runs this much faster; the stream follows the autopilot clock
+SPEEDUP = 3.0  # mock sim time runs this much faster; the stream follows the autopilot clock
+# (at K x, wall jitter counts K times in the sim-time intervals the p99 bound is about)
 
 # The paper's Case 1 small rotorcraft (DJI Phantom 4 Pro), NED gravity.
 CASE1_NED = Vehicle(mass_kg=1.388, drag_kg_s=0.08, time_weight=10.0, gravity_m_s2=(0.0, 0.0, 9.81))

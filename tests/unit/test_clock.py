@@ -62,3 +62,19 @@ def test_autopilot_clock_follows_sync_and_is_monotonic():
     clock.sleep_until(target)
     assert clock.now() >= target
     assert clock.stamp(123.0, 0.0) == 123.0
+
+
+def test_autopilot_clock_slews_small_refits_instead_of_jumping():
+    sync = TimeSync(refit_every=1)
+    now = time.monotonic()
+    for i in range(30):
+        local = now - 1.5 + 0.05 * i
+        sync.observe(100.0 + (local - now), local)
+    clock = AutopilotClock(sync)
+    t1 = clock.now()
+    # a refit that says the autopilot is 10 ms ahead: the clock catches up gradually
+    sync.observe(100.0 + (time.monotonic() - now) + 0.010, time.monotonic())
+    time.sleep(0.02)
+    t2 = clock.now()
+    assert t2 - t1 < 0.02 * 1.0 * (1 + AutopilotClock.SLEW_FRACTION) + 0.005
+    assert t2 > t1
