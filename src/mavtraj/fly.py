@@ -461,7 +461,6 @@ class _Flight:
         src = TrajectorySource(sol.trajectory, self._now(), self._yaw_now(st), frame=opts.frame)
         leg = _Leg(src, sol)
         self.legs.append((src.t_start_s, leg))
-        self.first_solution = sol
         self._start_stream(src)
         self._collect()  # samples from before the leg are not tracking samples
         while True:
