@@ -38,8 +38,15 @@ def test_fly_json_and_record(tmp_path, capsys):
     log = mavutil.mavlink_connection(str(tlog))
     seen: dict[str, int] = {}
     companion_hb = 0
+    setpoints_before_offboard = None
     while (msg := log.recv_match()) is not None:
         seen[msg.get_type()] = seen.get(msg.get_type(), 0) + 1
+        if (
+            msg.get_type() == "COMMAND_LONG"
+            and msg.command == mavutil.mavlink.MAV_CMD_DO_SET_MODE
+            and setpoints_before_offboard is None
+        ):
+            setpoints_before_offboard = seen.get("SET_POSITION_TARGET_LOCAL_NED", 0)
         if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 191:
             assert msg.type == mavutil.mavlink.MAV_TYPE_ONBOARD_CONTROLLER
             assert msg.autopilot == mavutil.mavlink.MAV_AUTOPILOT_INVALID
@@ -47,6 +54,8 @@ def test_fly_json_and_record(tmp_path, capsys):
             companion_hb += 1
     log.close()
     assert companion_hb >= 1
+    # PX4 wants the stream running >= 1 s before OFFBOARD: 1.2 s at 40 Hz = 48 setpoints
+    assert setpoints_before_offboard is not None and setpoints_before_offboard >= 40
     assert seen.get("SET_POSITION_TARGET_LOCAL_NED", 0) > 50
     assert seen.get("LOCAL_POSITION_NED", 0) > 50
     assert seen.get("COMMAND_ACK", 0) >= 2  # OFFBOARD, arm, Hold
