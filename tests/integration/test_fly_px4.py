@@ -79,3 +79,22 @@ def test_real_time_flight_on_the_wall_clock():
     with Px4Mock(options=opts) as mock:
         r = run(px4_link(mock, clock_mode="wall"), goal_position_m=(3.0, 1.0, -4.0), hold_s=0.5)
         assert_bounds(r)
+
+
+def test_other_system_id_is_learned_from_the_heartbeat(tmp_path):
+    opts = MockOptions(speedup=SPEEDUP, start_airborne=True, start_position_ned_m=(0.0, 0.0, -3.0))
+    tlog = tmp_path / "sys7.tlog"
+    with Px4Mock(options=opts, system_id=7) as mock:
+        r = run(px4_link(mock, record_path=str(tlog)), goal_position_m=(2.0, 1.0, -3.0))
+        assert_bounds(r)
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(tlog))
+    ours = set()
+    while (msg := log.recv_match(type=["HEARTBEAT", "SET_POSITION_TARGET_LOCAL_NED"])) is not None:
+        if msg.get_srcComponent() == 191:
+            ours.add(msg.get_srcSystem())
+            if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+                assert msg.target_system == 7
+    log.close()
+    assert 7 in ours
