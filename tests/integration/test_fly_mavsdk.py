@@ -6,10 +6,11 @@ import time
 
 import pytest
 
-from sitl_mocks import MockOptions, Px4Mock
+from sitl_mocks import Faults, MockOptions, Px4Mock
 
 pytest.importorskip("mavsdk")
 
+from mavtraj.errors import EngagementError
 from mavtraj.link.mavsdk_link import MavsdkLink, mavsdk_url
 from tests.integration.test_fly_support import (
     assert_bounds,
@@ -38,3 +39,13 @@ def test_mavsdk_backend_from_the_ground_and_stops_its_resend():
         assert setpoints_stopped(mock, settle_s=0.5) and no_stream_threads()
         time.sleep(1.2)
         assert mock.truth().mode == "HOLD"
+
+
+def test_mavsdk_offboard_refused_leaves_no_resend_running():
+    with Px4Mock(options=MockOptions(speedup=1.0), faults=Faults(refuse_mode=True)) as mock:
+        link = MavsdkLink(f"udpout:127.0.0.1:{mock.port}")
+        with pytest.raises(EngagementError, match="refused"):
+            run(link, goal_position_m=(1.0, 0.0, -2.0))
+        # MAVSDK had been resending since the first set_*; destroying Offboard ended it
+        assert setpoints_stopped(mock, settle_s=0.5) and no_stream_threads()
+        assert not mock.truth().armed
