@@ -59,3 +59,25 @@ def test_links_are_loopback_only_unless_allowed() -> None:
         parse_link("serial:/dev/ttyS0", False)
     with pytest.raises(MockConfigError, match="needs a port"):
         parse_link("udpout:127.0.0.1:0", False)
+
+
+def test_cli_args_round_trip_through_the_parser() -> None:
+    from sitl_mocks.__main__ import build_parser
+    from sitl_mocks.process import cli_args
+
+    opts = MockOptions(speedup=3.5, seed=4, start_position_ned_m=(1.0, 2.0, -3.0),
+                       start_airborne=True, ready_delay_s=0.7, wind_ned_m_s=(1.0, -1.0, 0.0),
+                       spool_up_s=0.1, early_mode_override_s=2.0)  # fmt: skip
+    faults = Faults(loss_up=0.1, loss_down=0.2, latency_s=0.05, jitter_s=0.01, gust_m_s=1.5,
+                    refuse_arm=True,
+                    schedule=(ScheduledFault(4.0, "position_jump", (3.0, 0.0, -1.0)),
+                              ScheduledFault(6.0, "pilot_takeover", mode="LOITER")))  # fmt: skip
+    ns = build_parser().parse_args(cli_args("ardupilot", "tcpin:127.0.0.1:0", opts, faults, 3))
+    assert (ns.autopilot, ns.link, ns.speedup, ns.seed, ns.system_id) == (
+        "ardupilot", "tcpin:127.0.0.1:0", 3.5, 4, 3)  # fmt: skip
+    assert ns.start == (1.0, 2.0, -3.0) and ns.airborne and ns.ready_delay == 0.7
+    assert ns.wind == (1.0, -1.0, 0.0) and ns.spool_up == 0.1 and ns.early_override == 2.0
+    assert not ns.clock_on_connect
+    assert (ns.loss_up, ns.loss_down, ns.latency, ns.jitter, ns.gust) == (0.1, 0.2, 0.05, 0.01, 1.5)
+    assert ns.refuse_arm and not ns.refuse_mode
+    assert tuple(ns.fault) == faults.schedule
