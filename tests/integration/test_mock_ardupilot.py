@@ -314,6 +314,16 @@ def test_clock_starts_when_the_client_connects(mav_client) -> None:  # type: ign
         assert hb.autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA
 
 
+def test_tcp_client_can_reconnect(ap: ArduPilotMock, mav_client) -> None:  # type: ignore[no-untyped-def]
+    first = mav_client(ap)
+    assert first.wait_msg("HEARTBEAT") is not None
+    first.close()
+    ap.advance(0.1)  # the mock sees EOF and listens again
+    second = mav_client(ap)
+    assert second.wait_msg("HEARTBEAT", timeout_s=2.0) is not None
+    assert ap.stats()["tcp_accepts"] == 2
+
+
 def test_second_tcp_client_waits_while_first_connected(ap: ArduPilotMock, mav_client) -> None:  # type: ignore[no-untyped-def]
     first = mav_client(ap)
     first.pump(0.2)
