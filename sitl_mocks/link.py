@@ -112,7 +112,11 @@ class LinkEndpoint:
         self._record = open(record_path, "wb") if record_path is not None else None  # noqa: SIM115
         self.port = 0
         self.counters: dict[str, int] = collections.Counter()
-        self._open()
+        try:
+            self._open()
+        except OSError:
+            self.close()
+            raise
 
     # --- setup ---
     def _new_mav(self) -> Any:
