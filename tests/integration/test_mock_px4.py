@@ -196,6 +196,55 @@ def test_unsupported_frame_refused_and_body_ned_velocity(px4: Px4Mock, mav_clien
     assert abs(v[1]) < 0.1
 
 
+def test_px4_arming_refusals_and_disarm_rules(px4: Px4Mock, mav_client) -> None:  # type: ignore[no-untyped-def]
+    client = mav_client(px4)
+    client.heartbeat()
+    client.pump(0.3)
+    client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)  # pre-arm checks not yet passed
+    assert (
+        client.wait_ack(M.MAV_CMD_COMPONENT_ARM_DISARM).result == M.MAV_RESULT_TEMPORARILY_REJECTED
+    )
+    client.pump(1.0)
+    client.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 6)  # AUTO.LAND
+    assert client.wait_ack(M.MAV_CMD_DO_SET_MODE).result == M.MAV_RESULT_ACCEPTED
+    client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert (
+        client.wait_ack(M.MAV_CMD_COMPONENT_ARM_DISARM).result == M.MAV_RESULT_TEMPORARILY_REJECTED
+    )
+    assert any("not possible in this mode" in t for t in client.texts())
+    client.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 1)  # MANUAL
+    assert client.wait_ack(M.MAV_CMD_DO_SET_MODE).result == M.MAV_RESULT_UNSUPPORTED
+    _airborne_offboard(client, -5.0)
+    client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0)  # in the air
+    assert client.wait_ack(M.MAV_CMD_COMPONENT_ARM_DISARM).result == M.MAV_RESULT_DENIED
+    assert px4.truth().armed
+    client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196)  # forced: motors stop
+    assert client.wait_ack(M.MAV_CMD_COMPONENT_ARM_DISARM).result == M.MAV_RESULT_ACCEPTED
+    client.pump(0.5)
+    assert not px4.truth().armed and px4.truth().velocity_ned_m_s[2] > 3.0  # falling
+
+
+def test_px4_force_and_empty_masks_refused(px4: Px4Mock, mav_client) -> None:  # type: ignore[no-untyped-def]
+    client = _connect(px4, mav_client)
+    _airborne_offboard(client, -5.0)
+    n0 = px4.stats()["setpoints"]
+    force = M.POSITION_TARGET_TYPEMASK_FORCE_SET | M.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+    client.setpoint((20.0, 0.0, -5.0), acc=(5.0, 0.0, 0.0), type_mask=force)
+    client.wait_text("force not supported")
+    all_ignored = (
+        M.POSITION_TARGET_TYPEMASK_X_IGNORE | M.POSITION_TARGET_TYPEMASK_Y_IGNORE
+        | M.POSITION_TARGET_TYPEMASK_Z_IGNORE | M.POSITION_TARGET_TYPEMASK_VX_IGNORE
+        | M.POSITION_TARGET_TYPEMASK_VY_IGNORE | M.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+        | M.POSITION_TARGET_TYPEMASK_AX_IGNORE | M.POSITION_TARGET_TYPEMASK_AY_IGNORE
+        | M.POSITION_TARGET_TYPEMASK_AZ_IGNORE | M.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+        | M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+    )  # fmt: skip
+    client.setpoint((20.0, 0.0, -5.0), type_mask=all_ignored)
+    client.wait_text("SET_POSITION_TARGET_LOCAL_NED invalid")
+    assert px4.stats()["setpoints"] == n0  # neither counts as a setpoint (no proof of life)
+    assert px4.truth().position_ned_m[0] == pytest.approx(0.0, abs=0.05)
+
+
 def test_set_message_interval_and_request_message(px4: Px4Mock, mav_client) -> None:  # type: ignore[no-untyped-def]
     client = _connect(px4, mav_client)
     client.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 100_000)
