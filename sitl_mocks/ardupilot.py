@@ -79,6 +79,7 @@ class ArduPilotMock(MockAutopilot):
     DEFAULT_LINK = "tcpin:127.0.0.1:0"
     DEFAULT_READY_DELAY_S = 2.0
     PARAM_BYTEWISE = False
+    HANDLED_MESSAGES = MockAutopilot.HANDLED_MESSAGES | {"REQUEST_DATA_STREAM"}
     DEFAULT_RATES_HZ: ClassVar[dict[str, float]] = {
         "HEARTBEAT": 1.0,
         "SYS_STATUS": 1.0,

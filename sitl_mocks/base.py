@@ -87,6 +87,20 @@ class MockAutopilot:
     TICK_S: ClassVar[float] = 0.01
     PHYSICS_DT_S: ClassVar[float] = 0.005
     MAX_RATE_HZ: ClassVar[float] = 100.0
+    #: received message types with an ``_on_<type>`` handler; everything else is counted
+    HANDLED_MESSAGES: ClassVar[frozenset[str]] = frozenset(
+        {
+            "HEARTBEAT",
+            "COMMAND_LONG",
+            "COMMAND_INT",
+            "PARAM_REQUEST_LIST",
+            "PARAM_REQUEST_READ",
+            "PARAM_SET",
+            "TIMESYNC",
+            "SET_MODE",
+            "SET_POSITION_TARGET_LOCAL_NED",
+        }
+    )
 
     def __init__(
         self,
@@ -524,7 +538,9 @@ class MockAutopilot:
         if msg.get_srcSystem() == self.system_id and msg.get_srcComponent() == self.component_id:
             self._counters["rx_own_echo"] += 1
             return
-        handler = getattr(self, f"_on_{mtype.lower()}", None)
+        handler = (
+            getattr(self, f"_on_{mtype.lower()}", None) if mtype in self.HANDLED_MESSAGES else None
+        )
         if handler is None:
             self._counters["rx_ignored"] += 1
             return
