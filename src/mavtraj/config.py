@@ -29,6 +29,7 @@ _VEHICLE_KEYS: dict[str, tuple[type, bool, float | None, bool]] = {
     "gravity_m_s2": (float, False, 0.0, True),
     "max_speed_m_s": (float, False, 0.0, False),
     "max_thrust_n": (float, False, 0.0, False),
+    "max_tilt_deg": (float, False, 0.0, False),
     "drag_model": (str, False, None, True),
     "drag_coefficient": (float, False, 0.0, False),
     "length_m": (float, False, 0.0, False),
@@ -58,6 +59,7 @@ class VehicleProfile:
     gravity_m_s2: float = 9.81
     max_speed_m_s: float | None = None
     max_thrust_n: float | None = None
+    max_tilt_deg: float | None = None
     drag_model: Literal["linear", "paper"] = "linear"
     drag_coefficient: float | None = None
     length_m: float | None = None
@@ -134,6 +136,10 @@ def parse_vehicle(data: dict[str, Any], source: str = "<memory>") -> VehicleProf
     for key, (_, required, _, _) in _VEHICLE_KEYS.items():
         if required and key not in values:
             raise ConfigError(f"{source}: missing required key vehicle.{key}")
+    if values.get("max_tilt_deg", 0.0) >= 90.0:
+        raise ConfigError(
+            f"{source}: vehicle.max_tilt_deg must be below 90, got {values['max_tilt_deg']!r}"
+        )
     model = values.get("drag_model", "linear")
     if model not in _DRAG_MODELS:
         raise ConfigError(

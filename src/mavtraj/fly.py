@@ -298,21 +298,16 @@ class _Flight:
             max_speed, max_thrust = self.opts.max_speed_m_s, self.opts.max_thrust_n
         start, goal = BoundaryState(p0, v0), BoundaryState(goal_p, goal_v)
 
-        def attempt(d: float | None) -> Any:
-            return solve(
-                start, goal, self.vehicle, d, max_speed_m_s=max_speed, max_thrust_n=max_thrust
-            )
-
-        sol = attempt(duration)
-        limit = self.opts.max_tilt_deg
-        if limit is not None and sol.status != "infeasible":
-            tilt = self._max_tilt_deg(sol)
-            if tilt > limit and duration is None:
-                sol = self._stretch_for_tilt(attempt, sol, limit)
-            elif tilt > limit:
-                log.warning(
-                    "plan needs %.0f deg of tilt (limit %.0f) at the fixed duration", tilt, limit
-                )
+        # The tilt limit is the solver's: the thrust must stay within max_tilt_deg of "up".
+        sol = solve(
+            start,
+            goal,
+            self.vehicle,
+            duration,
+            max_speed_m_s=max_speed,
+            max_thrust_n=max_thrust,
+            max_tilt_deg=self.opts.max_tilt_deg,
+        )
         log.info(
             "plan: %s, %.2f s, cost %.1f (%s) from %s to %s",
             sol.status,
@@ -326,41 +321,7 @@ class _Flight:
 
     def _max_tilt_deg(self, sol: Any) -> float:
         """Largest angle [deg] between the planned thrust and "up" (against gravity)."""
-        t = np.linspace(0.0, float(sol.duration_s), 201)
-        thrust = np.asarray(sol.trajectory.sample(t).thrust, dtype=np.float64)
-        g = np.asarray(getattr(self.vehicle, "gravity_m_s2", (0.0, 0.0, 9.81)), dtype=np.float64)
-        up = -g / max(float(np.linalg.norm(g)), 1e-9)
-        along = thrust @ up
-        across = np.linalg.norm(thrust - np.outer(along, up), axis=1)
-        return float(np.degrees(np.max(np.arctan2(across, along))))
-
-    def _stretch_for_tilt(
-        self, attempt: Callable[[float | None], Any], sol: Any, limit: float
-    ) -> Any:
-        """The shortest fixed duration whose plan stays within ``limit`` degrees of tilt
-        (bisection; the free-time plan is the lower end)."""
-        lo, hi = float(sol.duration_s), float(sol.duration_s)
-        best = None
-        for _ in range(8):
-            hi *= 1.5
-            cand = attempt(hi)
-            if cand.status != "infeasible" and self._max_tilt_deg(cand) <= limit:
-                best = cand
-                break
-        if best is None:
-            log.warning("no duration up to %.1f s keeps the tilt under %.0f deg", hi, limit)
-            return sol
-        for _ in range(20):
-            if hi - lo < 0.01:
-                break
-            mid = 0.5 * (lo + hi)
-            cand = attempt(mid)
-            if cand.status != "infeasible" and self._max_tilt_deg(cand) <= limit:
-                best, hi = cand, mid
-            else:
-                lo = mid
-        log.info("tilt limit %.0f deg: duration %.2f s -> %.2f s", limit, sol.duration_s, hi)
-        return best
+        return float(sol.trajectory.max_tilt()[0])
 
     # ------------------------------------------------------------------ phases
     def engage(self) -> VehicleState:

@@ -73,6 +73,12 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--duration", type=float, help="fixed final time [s] (default: optimal)")
     p.add_argument("--max-speed", type=float, help="peak-speed limit [m/s] (default: profile)")
     p.add_argument("--max-thrust", type=float, help="thrust limit [N] (default: profile)")
+    p.add_argument(
+        "--max-tilt",
+        type=float,
+        metavar="DEG",
+        help="limit on the thrust's angle from vertical [deg] (default: profile)",
+    )
     p.add_argument("--no-limits", action="store_true", help="ignore the profile's limits")
     p.add_argument("--method", choices=("auto", "exact", "long_haul"), default="auto")
     p.add_argument("--problem", metavar="FILE.json", help="replay a problem dumped by --json")
@@ -108,12 +114,13 @@ def _profile(args: argparse.Namespace) -> VehicleProfile:
         ("air_density", "air_density_kg_m3"),
         ("max_speed", "max_speed_m_s"),
         ("max_thrust", "max_thrust_n"),
+        ("max_tilt", "max_tilt_deg"),
     ):
         v = getattr(args, flag)
         if v is not None:
             over[key] = v
     if args.no_limits:
-        over.update(max_speed_m_s=None, max_thrust_n=None)
+        over.update(max_speed_m_s=None, max_thrust_n=None, max_tilt_deg=None)
     from dataclasses import replace
 
     return replace(prof, **over)
@@ -141,6 +148,7 @@ def _problem(args: argparse.Namespace) -> tuple[Problem, VehicleProfile | None]:
             prof.max_speed_m_s,
             prof.max_thrust_n,
             args.method,
+            max_tilt_deg=prof.max_tilt_deg,
         ),
         prof,
     )
@@ -163,6 +171,7 @@ def _pareto(args: argparse.Namespace, problem: Problem) -> list[dict[str, Any]]:
             problem.duration_s,
             max_speed_m_s=problem.max_speed_m_s,
             max_thrust_n=problem.max_thrust_n,
+            max_tilt_deg=problem.max_tilt_deg,
             method=problem.method,
         )
         rows.append(
@@ -238,6 +247,8 @@ def _report(args: argparse.Namespace, sol: Solution, prof: VehicleProfile | None
                 f"peak thrust:       {out['max_thrust_n']:.4f} N at {out['t_max_thrust_s']:.4f} s"
             )
             print(f"peak acceleration: {out['max_acceleration_m_s2']:.4f} m/s^2")
+            if "max_tilt_deg" in out:
+                print(f"peak tilt:         {out['max_tilt_deg']:.2f} deg from vertical")
             if sol.method == "long_haul":
                 print(f"boundary defect:   {sol.boundary_defect_m:.3e} m")
             if "plot" in out:

@@ -240,3 +240,27 @@ def test_wind_is_drag_on_air_relative_velocity() -> None:
     np.testing.assert_allclose(s.position, 0.0, atol=1e-12)
     # m a = T - kd (v - w) + m g = 0 with v = 0  =>  T = -kd w - m g
     np.testing.assert_allclose(s.thrust, np.tile([-1.5, 0.5, 9.81], (7, 1)), atol=1e-12)
+
+
+def test_tilt_limit_binding_and_exact_at_the_ends() -> None:
+    """The Case-1 vehicle needs ~55 deg of tilt on a free-time hop; 30 deg stretches it."""
+    veh = Vehicle(1.388, 0.08, 10.0, (0.0, 0.0, 9.81))  # NED
+    a, b = BoundaryState((0.0, 0.0, -2.0)), BoundaryState((10.0, 2.0, -5.0), (0.0, 2.0, 0.0))
+    free = solve(a, b, veh)
+    assert free.trajectory is not None
+    assert free.trajectory.max_tilt()[0] > 50.0
+    sol = solve(a, b, veh, max_tilt_deg=30.0)
+    assert sol.status == "limit_binding"
+    assert sol.trajectory is not None
+    t = np.linspace(0.0, sol.duration_s, 20001)
+    thrust = sol.trajectory.sample(t).thrust
+    dense = np.degrees(np.arctan2(np.linalg.norm(thrust[:, :2], axis=1), -thrust[:, 2]))
+    assert dense.max() <= 30.0 + 1e-9
+    assert dense.max() >= 30.0 - 1e-6
+    shorter = solve(a, b, veh, sol.duration_s * (1 - 1e-6))
+    assert shorter.trajectory is not None
+    assert shorter.trajectory.max_tilt()[0] > 30.0
+    with pytest.raises(ValueError, match=r"max_tilt_deg must be in \(0, 90\) deg, got 90.0"):
+        solve(a, b, veh, max_tilt_deg=90.0)
+    with pytest.raises(ValueError, match="needs gravity"):
+        solve(a, b, Vehicle(1.0, 0.1, 1.0, (0.0, 0.0, 0.0)), max_tilt_deg=30.0)

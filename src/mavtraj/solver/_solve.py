@@ -55,10 +55,11 @@ class Problem:
     max_thrust_n: float | None = None
     method: Method = "auto"
     long_haul_tol_m: float = LONG_HAUL_TOL_M
+    max_tilt_deg: float | None = None
 
     def __repr__(self) -> str:
         args = [repr(self.start), repr(self.goal), repr(self.vehicle)]
-        for name in ("duration_s", "max_speed_m_s", "max_thrust_n"):
+        for name in ("duration_s", "max_speed_m_s", "max_thrust_n", "max_tilt_deg"):
             v = getattr(self, name)
             if v is not None:
                 args.append(f"{name}={v!r}")
@@ -96,6 +97,7 @@ class Problem:
             "duration_s": self.duration_s,
             "max_speed_m_s": self.max_speed_m_s,
             "max_thrust_n": self.max_thrust_n,
+            "max_tilt_deg": self.max_tilt_deg,
             "method": self.method,
             "long_haul_tol_m": self.long_haul_tol_m,
         }
@@ -112,6 +114,7 @@ class Problem:
                 duration_s=d.get("duration_s"),
                 max_speed_m_s=d.get("max_speed_m_s"),
                 max_thrust_n=d.get("max_thrust_n"),
+                max_tilt_deg=d.get("max_tilt_deg"),
                 method=d.get("method", "auto"),
                 long_haul_tol_m=d.get("long_haul_tol_m", LONG_HAUL_TOL_M),
             )
@@ -126,6 +129,7 @@ class Problem:
             self.duration_s,
             max_speed_m_s=self.max_speed_m_s,
             max_thrust_n=self.max_thrust_n,
+            max_tilt_deg=self.max_tilt_deg,
             method=self.method,
             long_haul_tol_m=self.long_haul_tol_m,
         )
@@ -235,6 +239,9 @@ class Solution:
             vmax, tv = self.trajectory.max_speed()
             tmax, tt = self.trajectory.max_thrust()
             amax, ta = self.trajectory.max_acceleration()
+            if any(self.trajectory.vehicle.gravity_m_s2):
+                tilt, ttilt = self.trajectory.max_tilt()
+                out.update(max_tilt_deg=tilt, t_max_tilt_s=ttilt)
             out.update(
                 max_speed_m_s=vmax,
                 t_max_speed_s=tv,
@@ -626,6 +633,7 @@ def solve(
     *,
     max_speed_m_s: float | None = None,
     max_thrust_n: float | None = None,
+    max_tilt_deg: float | None = None,
     method: Method = "auto",
     long_haul_tol_m: float = LONG_HAUL_TOL_M,
 ) -> Solution:
@@ -638,6 +646,8 @@ def solve(
         max_speed_m_s: peak-speed limit (Remark 3): if the optimum breaks it, the shortest
             duration that respects it is returned with status ``"limit_binding"``.
         max_thrust_n: thrust-magnitude limit, handled like the speed limit.
+        max_tilt_deg: limit on the thrust's angle from "up" (against gravity) [deg], in
+            (0, 90): the attitude a multirotor needs; handled like the speed limit.
         method: ``"exact"`` (Theorems 1-2), ``"long_haul"`` (Approximation 1, Theorem 3) or
             ``"auto"``: long-haul where its boundary defect is below ``long_haul_tol_m``.
 
@@ -650,6 +660,7 @@ def solve(
         duration_s is not None
         and max_speed_m_s is None
         and max_thrust_n is None
+        and max_tilt_deg is None
         and (method == "auto" or method == "exact")
         and type(start) is BoundaryState
         and type(goal) is BoundaryState
@@ -668,6 +679,7 @@ def solve(
         duration_s is None
         and max_speed_m_s is None
         and max_thrust_n is None
+        and max_tilt_deg is None
         and (method == "auto" or method == "exact")
         and type(start) is BoundaryState
         and type(goal) is BoundaryState
@@ -687,13 +699,29 @@ def solve(
     tf_fixed = _opt_float("duration_s", duration_s)
     vmax = _opt_float("max_speed_m_s", max_speed_m_s)
     tmax = _opt_float("max_thrust_n", max_thrust_n)
+    tilt = _opt_float("max_tilt_deg", max_tilt_deg)
+    if tilt is not None:
+        if tilt >= 90.0:
+            raise InvalidInputError(f"solve.max_tilt_deg must be in (0, 90) deg, got {tilt!r}")
+        if not any(vehicle.gravity_m_s2):
+            raise InvalidInputError(
+                "solve.max_tilt_deg needs gravity to define 'up': Vehicle.gravity_m_s2 is zero"
+            )
     tol = _opt_float("long_haul_tol_m", long_haul_tol_m)
     if method not in ("auto", "exact", "long_haul"):
         raise InvalidInputError(
             f"solve.method must be 'auto', 'exact' or 'long_haul', got {method!r}"
         )
     problem = Problem(
-        start, goal, vehicle, tf_fixed, vmax, tmax, method, LONG_HAUL_TOL_M if tol is None else tol
+        start,
+        goal,
+        vehicle,
+        tf_fixed,
+        vmax,
+        tmax,
+        method,
+        LONG_HAUL_TOL_M if tol is None else tol,
+        tilt,
     )
     case = _Case(start, goal, vehicle)
     return _solve_general(case, problem, t_start)
@@ -805,7 +833,7 @@ def _infeasible(
 
 
 def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
-    vmax, tmax = problem.max_speed_m_s, problem.max_thrust_n
+    vmax, tmax, tilt = problem.max_speed_m_s, problem.max_thrust_n, problem.max_tilt_deg
     for name, v in (("start", case.v0), ("goal", case.vf)):
         speed = math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
         if vmax is not None and speed > vmax:
@@ -843,7 +871,7 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
     traj, cost, kd, dm, dms = plan(tf)
     status: Status = "ok"
     message = ""
-    if vmax is not None or tmax is not None:
+    if vmax is not None or tmax is not None or tilt is not None:
 
         def excess(tr: Trajectory) -> float:
             e = -math.inf
@@ -851,6 +879,8 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
                 e = max(e, tr.max_speed()[0] / vmax - 1.0)
             if tmax is not None:
                 e = max(e, tr.max_thrust()[0] / tmax - 1.0)
+            if tilt is not None:
+                e = max(e, tr.max_tilt()[0] / tilt - 1.0)
             return e
 
         if excess(traj) > 0.0:
@@ -858,7 +888,7 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
                 return _infeasible(
                     problem,
                     f"the fixed duration_s={tf!r} breaks the limit "
-                    f"({_limit_text(traj, vmax, tmax)}); leave duration_s free to stretch it",
+                    f"({_limit_text(traj, problem)}); leave duration_s free to stretch it",
                     t_start,
                     tf,
                     method,
@@ -870,7 +900,7 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
                     return _infeasible(
                         problem,
                         f"no duration up to {hi!r} s respects the limits "
-                        f"({_limit_text(traj, vmax, tmax)})",
+                        f"({_limit_text(traj, problem)})",
                         t_start,
                         tf,
                         method,
@@ -912,12 +942,20 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
     )
 
 
-def _limit_text(tr: Trajectory, vmax: float | None, tmax: float | None) -> str:
+def _limit_text(tr: Trajectory, problem: Problem) -> str:
     parts = []
-    if vmax is not None:
-        parts.append(f"peak speed {tr.max_speed()[0]:.6g} m/s vs max_speed_m_s={vmax!r}")
-    if tmax is not None:
-        parts.append(f"peak thrust {tr.max_thrust()[0]:.6g} N vs max_thrust_n={tmax!r}")
+    if problem.max_speed_m_s is not None:
+        parts.append(
+            f"peak speed {tr.max_speed()[0]:.6g} m/s vs max_speed_m_s={problem.max_speed_m_s!r}"
+        )
+    if problem.max_thrust_n is not None:
+        parts.append(
+            f"peak thrust {tr.max_thrust()[0]:.6g} N vs max_thrust_n={problem.max_thrust_n!r}"
+        )
+    if problem.max_tilt_deg is not None:
+        parts.append(
+            f"peak tilt {tr.max_tilt()[0]:.6g} deg vs max_tilt_deg={problem.max_tilt_deg!r}"
+        )
     return "; ".join(parts)
 
 

@@ -265,6 +265,26 @@ class Trajectory:
         """Peak thrust magnitude [N] on [0, duration] and when [s]."""
         return self._peak(_T)
 
+    def max_tilt(self) -> tuple[float, float]:
+        """Peak angle [deg] between the thrust and "up" (-gravity), and when [s].
+
+        Exact and long-haul thrust are both affine in y = exp(-alpha (tf - t)) (in t at
+        kd = 0), so T(t) runs along a straight segment; the set of vectors within an angle
+        below 90 deg of an axis is a convex cone, so the largest tilt is at an end point.
+        """
+        g = np.asarray(self.vehicle.gravity_m_s2)
+        ng = float(np.linalg.norm(g))
+        if ng == 0.0:
+            raise InvalidInputError("tilt needs gravity to define 'up': gravity_m_s2 is zero")
+        up = -g / ng
+        ends = np.array([0.0, self.duration_s])
+        thrust = self._eval(ends, self.coefficients)[:, _T]
+        along = thrust @ up
+        across = np.linalg.norm(thrust - np.outer(along, up), axis=1)
+        deg = np.degrees(np.arctan2(across, along))
+        k = int(np.argmax(deg))
+        return float(deg[k]), float(ends[k])
+
     def max_acceleration(self) -> tuple[float, float]:
         """Peak |dv/dt| [m/s^2] on [0, duration] and when [s]."""
         return self._peak(_A)
