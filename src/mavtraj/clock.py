@@ -193,10 +193,15 @@ class AutopilotClock:
         target = self._raw(local)
         rate = self.rate
         with self._lock:
-            if self._last_local is None or abs(target - self._last) > self.JUMP_S + rate * (
-                local - self._last_local
-            ):
-                t = target  # first call, or far off (reboot, long stall): jump
+            if self._last_local is None:
+                t = target  # first call
+            elif target < self._last - self.JUMP_S:
+                # The autopilot's time went back (a reboot restarts time_boot_ms): keep this
+                # clock monotonic and ticking at the last rate instead of freezing until the
+                # new boot time catches up (which would stall every deadline on it).
+                t = self._last + rate * (local - self._last_local)
+            elif abs(target - self._last) > self.JUMP_S + rate * (local - self._last_local):
+                t = target  # far ahead (a long stall): jump
             else:
                 step = rate * (local - self._last_local)
                 predicted = self._last + step

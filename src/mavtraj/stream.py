@@ -33,6 +33,10 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
+
+class _Stopped(Exception):
+    """stop() was called while the stream waited for a deadline."""
+
 MIN_RATE_HZ = 10.0
 MAX_RATE_HZ = 100.0
 DEFAULT_RATE_HZ = 50.0
@@ -127,7 +131,15 @@ class Streamer:
             self._t0 = self._clock.now()
             self._k = 0
         due = self._t0 + self._k * self.period_s
-        self._clock.sleep_until(due)
+        # Wait in slices of at most one period so that stop() is honoured within a period
+        # even if the clock stalls or jumps (an autopilot reboot restarts its time base).
+        while True:
+            now = self._clock.now()
+            if now >= due:
+                break
+            if self._stop.is_set():
+                raise _Stopped
+            self._clock.sleep_until(min(due, now + self.period_s))
         t = self._clock.now()
         late = t - due
         if late >= self.period_s:
@@ -167,6 +179,8 @@ class Streamer:
         try:
             while not self._stop.is_set():
                 self.step()
+        except _Stopped:
+            pass
         except BaseException as exc:  # reported by stop()/error, never lost
             self._error = exc
             log.error("setpoint stream stopped by an error: %s", exc)

@@ -78,3 +78,23 @@ def test_autopilot_clock_slews_small_refits_instead_of_jumping():
     t2 = clock.now()
     assert t2 - t1 < 0.02 * 1.0 * (1 + AutopilotClock.SLEW_FRACTION) + 0.005
     assert t2 > t1
+
+
+def test_autopilot_clock_keeps_ticking_through_a_reboot():
+    """A reboot restarts time_boot_ms: the clock must stay monotonic *and* keep advancing
+    (frozen, every deadline on it would stall until the new boot time caught up)."""
+    sync = TimeSync(refit_every=1)
+    now = time.monotonic()
+    for i in range(30):
+        local = now - 1.5 + 0.05 * i
+        sync.observe(600.0 + (local - now), local)
+    clock = AutopilotClock(sync)
+    t1 = clock.now()
+    assert t1 == pytest.approx(600.0, abs=0.05)
+    sync.observe(0.2, time.monotonic())  # rebooted
+    time.sleep(0.02)
+    t2 = clock.now()
+    time.sleep(0.02)
+    t3 = clock.now()
+    assert t1 < t2 < t3
+    assert t3 - t1 == pytest.approx(0.04, abs=0.03)

@@ -94,3 +94,33 @@ def test_source_switch_and_thread_stop():
         assert sent[-1].position_ned_m == (1.0, 1.0, 1.0)
     time.sleep(0.03)
     assert len(sent) == n  # nothing sent after stop()
+
+
+def test_stop_is_honoured_while_the_clock_stalls():
+    """stop() returns within a period even when the stream clock does not advance (an
+    autopilot that went silent or rebooted): the wait is sliced and checks the stop flag."""
+    import threading
+    import time
+
+    class StalledClock:
+        def now(self) -> float:
+            return 10.0
+
+        def sleep_until(self, t_s: float) -> None:
+            time.sleep(0.005)
+
+        def stamp(self, autopilot_time_s, local_s):
+            return 10.0
+
+    sent = []
+    st = Streamer(type("S", (), {"send_setpoint": lambda self, sp: sent.append(sp)})(),
+                  HoldSource((0, 0, 0)), StalledClock(), rate_hz=50)  # fmt: skip
+    st.start_thread()
+    time.sleep(0.05)
+    t0 = time.monotonic()
+    st.stop(timeout_s=2.0)
+    assert time.monotonic() - t0 < 0.5
+    assert not st.running
+    assert st.error is None
+    assert not any(t.name == "mavtraj-stream" and t.is_alive() for t in threading.enumerate())
+    assert len(sent) == 1  # the first setpoint went out at t0; the clock never reached the next
