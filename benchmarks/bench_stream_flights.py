@@ -39,8 +39,8 @@ def _flights() -> list[tuple[str, str, float, bool, dict[str, Any]]]:
 
 
 def run_one(kind: str, speedup: float, airborne: bool, over: dict[str, Any]) -> dict[str, Any]:
-    opts = MockOptions(speedup=speedup, start_airborne=airborne,
-                       start_position_ned_m=(0.0, 0.0, -3.0) if airborne else (0.0, 0.0, 0.0))  # fmt: skip
+    start = (0.0, 0.0, -3.0) if airborne else (0.0, 0.0, 0.0)
+    opts = MockOptions(speedup=speedup, start_airborne=airborne, start_position_ned_m=start)
     mock: Any = ArduPilotMock(options=opts) if kind == "ardupilot" else Px4Mock(options=opts)
     with mock:
         link: Any
@@ -76,7 +76,8 @@ def main(argv: list[str] | None = None) -> int:
             rate = over.get("rate_hz", 50.0)
             print(
                 f"{name:30s} {s['status']:6s} T {s['planned_duration_s']:5.2f} s  "
-                f"final {s['final_position_error_m']:.3f} m {s['final_velocity_error_m_s']:.3f} m/s  "
+                f"final {s['final_position_error_m']:.3f} m "
+                f"{s['final_velocity_error_m_s']:.3f} m/s  "
                 f"rms {s['rms_tracking_error_m']:.3f} max {s['max_tracking_error_m']:.3f} m  "
                 f"p99 {iv['p99'] * rate:.3f}xT  overruns {s['overruns']}"
             )

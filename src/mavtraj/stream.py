@@ -37,6 +37,7 @@ log = logging.getLogger(__name__)
 class _Stopped(Exception):
     """stop() was called while the stream waited for a deadline."""
 
+
 MIN_RATE_HZ = 10.0
 MAX_RATE_HZ = 100.0
 DEFAULT_RATE_HZ = 50.0
