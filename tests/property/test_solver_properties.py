@@ -62,7 +62,7 @@ wind = st.one_of(
 @st.composite
 def problems(draw: st.DrawFn, q: st.SearchStrategy[float] = q_any, windy: bool = False) -> dict:
     m = draw(log_uniform(0.1, 1000.0))
-    tf = draw(log_uniform(0.05, 500.0))
+    tf = draw(log_uniform(1e-3, 1e4))
     qv = draw(q)
     return {
         "x0": draw(state6),
