@@ -374,3 +374,48 @@ def test_zero_gravity_zero_time_weight_with_wind_has_finite_optimum() -> None:
     assert sol.cost == pytest.approx(j_opt, rel=1e-11)
     batch = solver.solve_many(np.array([x0]), np.array([xf]), vehicle(m, kd, ci, g, wind=w))
     assert batch.duration_s[0] == pytest.approx(sol.duration_s, rel=1e-8)
+
+
+@pytest.mark.parametrize("wind", [(0.0, 0.0, 0.0), (5.0, -2.0, 1.0)])
+@pytest.mark.parametrize("q", [4.0, 8.0, 30.0])
+def test_long_haul_reported_defect_is_the_actual_miss(wind: tuple, q: float) -> None:
+    # the long-haul plan misses the boundary states by e^{-Q}-small amounts; what it reports
+    # must be what the sampled trajectory actually misses by (max over both ends), and its
+    # cost must agree with the independent mpmath J to the same relative order
+    x0 = [0.0, 0.0, 10.0, 3.0, 0.0, 0.0]
+    xf = [300.0, 80.0, 40.0, 0.0, 4.0, 0.0]
+    m, ci, g, tf = 2.0, 10.0, (0.0, 0.0, -9.81), 40.0
+    kd = q * m / tf
+    start, goal = states(x0, xf)
+    sol = solve(start, goal, vehicle(m, kd, ci, g, wind=wind), duration_s=tf, method="long_haul")
+    assert sol.method == "long_haul"
+    s = sample(sol, [0.0, tf])
+    miss = max(
+        float(np.linalg.norm(s.position[0] - np.asarray(x0[:3]))),
+        float(np.linalg.norm(s.position[1] - np.asarray(xf[:3]))),
+    )
+    # float64 rounding of ~300 m coordinates: ~1e-13 m
+    assert miss == pytest.approx(sol.boundary_defect_m, rel=1e-6, abs=1e-12)
+    assert miss > 0.0
+    dist = math.dist(x0[:3], xf[:3])
+    assert sol.boundary_defect_m <= 10 * math.exp(-q) * (dist + tf * 5.0)
+    jmp = float(cost_mp(x0, xf, m, kd, ci, g, tf, wind=wind, dps=40))
+    # the approximation's cost error is O(e^{-Q}) relative
+    assert abs(sol.cost - jmp) <= 10 * math.exp(-q) * jmp + 1e-12 * jmp
+
+
+@pytest.mark.parametrize("q", [5.0, 30.0, 300.0])
+def test_long_haul_peaks_agree_with_dense_sampling(q: float) -> None:
+    x0 = [0.0, 0.0, 10.0, 3.0, 0.0, 0.0]
+    xf = [300.0, 80.0, 40.0, 0.0, 4.0, 0.0]
+    m, ci, g, tf = 2.0, 10.0, (0.0, 0.0, -9.81), 40.0
+    start, goal = states(x0, xf)
+    sol = solve(start, goal, vehicle(m, q * m / tf, ci, g), duration_s=tf, method="long_haul")
+    t = np.linspace(0.0, tf, 400001)
+    ss = sample(sol, t)
+    speed = np.linalg.norm(ss.velocity, axis=1)
+    thrust = np.linalg.norm(ss.thrust, axis=1)
+    vmax, _ = sol.trajectory.max_speed()
+    tmax, _ = sol.trajectory.max_thrust()
+    assert speed.max() * (1 - 1e-12) <= vmax <= speed.max() * (1 + 1e-7)
+    assert thrust.max() * (1 - 1e-12) <= tmax <= thrust.max() * (1 + 1e-7)
