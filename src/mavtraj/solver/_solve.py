@@ -12,7 +12,7 @@ import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
 from mavtraj.errors import InvalidInputError
-from mavtraj.solver._kernel import ExactAxes, exact_axes
+from mavtraj.solver._kernel import ExactAxes, exact_axes, exact_hamiltonian_dt
 from mavtraj.solver._trajectory import FloatArray, Trajectory
 from mavtraj.solver._types import AeroDrag, BoundaryState, Vec3, Vehicle, finite_float
 
@@ -33,6 +33,8 @@ Status = Literal["ok", "limit_binding", "infeasible"]
 LONG_HAUL_MIN_Q = 3.0
 #: Default bound on the long-haul boundary defect for ``method="auto"`` [m] (and [m/s]).
 LONG_HAUL_TOL_M = 1e-6
+#: ``method="auto"`` also wants the defect within this fraction of the flight's size.
+LONG_HAUL_REL_TOL = 1e-9
 #: Poly-basis order: terms until q^k/k! falls below this (relative to the leading terms).
 _POLY_TRUNC = 1e-18
 #: Relative tolerance of the free-time and limit searches on the duration.
@@ -485,28 +487,16 @@ class _Case:
     def drag_free_guess(self) -> float:
         """Root of the kd = 0 optimality quartic c T^4 - 2m^2 S2 T^2 + 12 m^2 S1 T - 18 m^2 S0."""
         m2 = self.m * self.m
-        c = self.hover_rate(self.g)
+        c = self.hover_rate(self.geff(self.veh.drag_kg_s))
         s0 = s1 = s2 = 0.0
         for i in range(3):
             d, a, b = self.dp[i], self.v0[i], self.vf[i]
             s0 += d * d
             s1 += d * (a + b)
             s2 += a * a + a * b + b * b
-        t = max((18.0 * m2 * s0 / c) ** 0.25, math.sqrt(2.0 * m2 * s2 / c), 1e-6)
-        for _ in range(30):
-            f = c * t**4 - 2.0 * m2 * s2 * t * t + 12.0 * m2 * s1 * t - 18.0 * m2 * s0
-            df = 4.0 * c * t**3 - 4.0 * m2 * s2 * t + 12.0 * m2 * s1
-            if df <= 0.0:
-                break
-            step = f / df
-            t_new = t - step
-            if t_new <= 0.5 * t:
-                t_new = 0.5 * t
-            if abs(t_new - t) <= 1e-12 * t:
-                t = t_new
-                break
-            t = t_new
-        return float(t)
+        if c <= 0.0:  # no gravity, no time weight: any positive start will do
+            return max(math.sqrt(s0) / max(math.sqrt(s2), 1.0), 1.0)
+        return _quartic_root(2.0 * m2 * s2 / c, 12.0 * m2 * s1 / c, 18.0 * m2 * s0 / c)
 
     def free_time_exact_fixed_kd(self) -> tuple[float | None, int, str]:
         """Root of dJ/dtf = H_u(tf) + hover_rate = 0 (kd fixed); (tf, evaluations, why-not)."""
@@ -524,17 +514,18 @@ class _Case:
         p0, v0, pf, vf, m = self.p0, self.v0, self.pf, self.vf, self.m
         n = 0
 
-        def h(tf: float) -> float:
+        def hd(tf: float) -> tuple[float, float]:
             nonlocal n
             n += 1
-            return exact_axes(p0, v0, pf, vf, m, kd, tf).hamiltonian_u + c
+            h, dh = exact_hamiltonian_dt(p0, v0, pf, vf, m, kd, tf)
+            return h + c, dh
 
         guess = self.drag_free_guess()
         if kd > 0.0:
             t3 = self.theorem3(kd)
             if t3 is not None and t3 * kd / m > LONG_HAUL_MIN_Q:
                 guess = max(guess, t3)
-        tf = _secant_root(h, guess)
+        tf = _newton_root(hd, guess)
         if tf is None:
             return None, n, "no finite optimal duration found (dJ/dtf does not change sign)"
         return tf, n, ""
@@ -561,43 +552,54 @@ class _Case:
         return x, n
 
 
-def _secant_root(h: Any, guess: float) -> float | None:
-    """Root of an increasing h(t) on t > 0: secant steps from ``guess``, safeguarded by a
-    bracket (bisection in log t when a step leaves it, doubling/halving until one exists)."""
+def _quartic_root(a: float, b: float, d: float) -> float:
+    """Largest positive root of t^4 - a t^2 + b t - d (a, d >= 0), to ~1e-7 relative.
+
+    Newton from an upper bound: beyond sqrt(a/6) the quartic is convex, so the iterates
+    decrease monotonically to the root. Only a starting guess for the drag case needs it.
+    """
+    t = math.sqrt(a) + math.sqrt(math.sqrt(d)) + abs(b) ** (1.0 / 3.0) + 1e-9
+    for _ in range(60):
+        t2 = t * t
+        f = (t2 - a) * t2 + b * t - d
+        df = (4.0 * t2 - 2.0 * a) * t + b
+        if df <= 0.0:
+            break
+        step = f / df
+        t -= step
+        if step <= 1e-7 * t:
+            break
+    return float(t)
+
+
+def _newton_root(hd: Any, guess: float) -> float | None:
+    """Root of an increasing h(t) on t > 0, ``hd(t) -> (h, dh/dt)``: Newton's method from
+    ``guess``, safeguarded by a bracket (bisection in log t when a step leaves it or the slope
+    is not positive; doubling/halving until a bracket exists)."""
     lo = hi = math.nan  # h(lo) < 0 <= h(hi) once found
-    t0 = guess
-    h0 = h(t0)
-    if h0 == 0.0:
-        return t0
-    if h0 < 0.0:
-        lo = t0
-        t1 = t0 * 1.01
-    else:
-        hi = t0
-        t1 = t0 * 0.99
+    t = guess
     for _ in range(200):
-        h1 = h(t1)
-        if h1 == 0.0:
-            return t1
-        if h1 < 0.0:
-            if not lo >= t1:  # also when lo is nan
-                lo = max(t1, lo) if lo == lo else t1
-        elif not hi <= t1:
-            hi = min(t1, hi) if hi == hi else t1
+        h, dh = hd(t)
+        if h == 0.0:
+            return t
+        if h < 0.0:
+            lo = t if lo != lo else max(lo, t)
+        else:
+            hi = t if hi != hi else min(hi, t)
         have = lo == lo and hi == hi
         if have and hi - lo <= _TF_RTOL * lo:
             return 0.5 * (lo + hi)
-        t2 = t1 - h1 * (t1 - t0) / (h1 - h0) if h1 != h0 else math.nan
+        t_new = t - h / dh if dh > 0.0 else math.nan
         if have:
-            if not (lo < t2 < hi):
-                t2 = math.sqrt(lo * hi)
-        elif not (0.25 * t1 < t2 < 4.0 * t1):
-            t2 = 2.0 * t1 if h1 < 0.0 else 0.5 * t1
-            if t2 > guess * _MAX_STRETCH or t2 < guess / _MAX_STRETCH:
+            if not (lo < t_new < hi):
+                t_new = math.sqrt(lo * hi)
+        elif not (0.25 * t < t_new < 4.0 * t):
+            t_new = 2.0 * t if h < 0.0 else 0.5 * t
+            if t_new > guess * _MAX_STRETCH or t_new < guess / _MAX_STRETCH:
                 return None
-        if abs(t2 - t1) <= _TF_RTOL * t1:
-            return t2
-        t0, h0, t1 = t1, h1, t2
+        if abs(t_new - t) <= _TF_RTOL * t:
+            return t_new
+        t = t_new
     return None
 
 
@@ -642,7 +644,7 @@ def solve(
         duration_s is not None
         and max_speed_m_s is None
         and max_thrust_n is None
-        and method != "long_haul"
+        and (method == "auto" or method == "exact")
         and type(start) is BoundaryState
         and type(goal) is BoundaryState
         and type(vehicle) is Vehicle
@@ -656,6 +658,20 @@ def solve(
         kd = vehicle.drag_kg_s
         if method == "exact" or kd * tf < LONG_HAUL_MIN_Q * m:
             return _fast_exact(start, goal, vehicle, tf, m, kd, method, t_start)
+    elif (
+        duration_s is None
+        and max_speed_m_s is None
+        and max_thrust_n is None
+        and (method == "auto" or method == "exact")
+        and type(start) is BoundaryState
+        and type(goal) is BoundaryState
+        and type(vehicle) is Vehicle
+        and vehicle.aero is None
+        and long_haul_tol_m == LONG_HAUL_TOL_M
+    ):
+        fast = _fast_free(start, goal, vehicle, method, t_start)
+        if fast is not None:
+            return fast
     if not isinstance(start, BoundaryState):
         raise InvalidInputError(f"solve.start must be a BoundaryState, got {start!r}")
     if not isinstance(goal, BoundaryState):
@@ -717,6 +733,56 @@ def _fast_exact(
     return Solution(
         "ok", args, traj, tf, cost, "exact", kd, ax.q, solve_time_s=time.perf_counter() - t_start
     )
+
+
+def _fast_free(
+    start: BoundaryState, goal: BoundaryState, vehicle: Vehicle, method: Method, t_start: float
+) -> Solution | None:
+    """Free time, fixed kd, no limits: the H(tf) = 0 root with no intermediate objects.
+
+    Returns None where the general path must decide (long-haul candidates, degenerate cases).
+    """
+    p0, v0 = start.position_m, start.velocity_m_s
+    pf, vf = goal.position_m, goal.velocity_m_s
+    m, kd = vehicle.mass_kg, vehicle.drag_kg_s
+    g = vehicle.gravity_m_s2 if kd == 0.0 else vehicle.effective_gravity(kd)
+    c = 0.5 * m * m * (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) + vehicle.time_weight
+    if c <= 0.0 or (p0 == pf and v0 == (0.0, 0.0, 0.0) and vf == (0.0, 0.0, 0.0)):
+        return None
+    # Drag-free optimality quartic for the starting guess (see _Case.drag_free_guess).
+    s0 = s1 = s2 = 0.0
+    for i in range(3):
+        d, a, b = pf[i] - p0[i], v0[i], vf[i]
+        s0 += d * d
+        s1 += d * (a + b)
+        s2 += a * a + a * b + b * b
+    m2c = m * m / c
+    guess = _quartic_root(2.0 * m2c * s2, 12.0 * m2c * s1, 18.0 * m2c * s0)
+    if kd > 0.0 and method == "auto":
+        # Theorem 3's duration: a long flight may qualify for the long-haul approximation.
+        alpha = kd / m
+        b2 = 0.0
+        for i in range(3):
+            bb = pf[i] - p0[i] - (vf[i] + v0[i]) / alpha
+            b2 += bb * bb
+        t3 = 2.0 / alpha + kd * math.sqrt(b2 / (2.0 * c))
+        if t3 * alpha > LONG_HAUL_MIN_Q:
+            return None
+    n = 0
+
+    def hd(tf: float) -> tuple[float, float]:
+        nonlocal n
+        n += 1
+        h, dh = exact_hamiltonian_dt(p0, v0, pf, vf, m, kd, tf)
+        return h + c, dh
+
+    tf = _newton_root(hd, guess)
+    if tf is None:
+        return None
+    sol = _fast_exact(start, goal, vehicle, tf, m, kd, method, t_start)
+    sol._args = (start, goal, vehicle, None, None, None, method, LONG_HAUL_TOL_M)
+    sol.iterations = n
+    return sol
 
 
 def _infeasible(
@@ -861,8 +927,27 @@ def _long_haul_ok(case: _Case, problem: Problem, tf: float) -> bool:
     kd = case.kd(tf)
     if kd <= 0.0 or kd * tf / case.m < LONG_HAUL_MIN_Q:
         return False
-    _, _, dm, dms, *_ = case.long_haul(tf)
-    return dm <= problem.long_haul_tol_m and dms <= problem.long_haul_tol_m
+    cost, kd, dm, dms, ge, lf, k1 = case.long_haul(tf)
+    if dm > problem.long_haul_tol_m or dms > problem.long_haul_tol_m:
+        return False
+    # Relative checks too, so that a tiny hop at high drag is not flown on the approximation:
+    # the defect within LONG_HAUL_REL_TOL of the flight's size, and eq. (26)'s dropped
+    # exp(-Q) terms (its gap to the exact integral of its own thrust) within
+    # LONG_HAUL_REL_TOL**(4/3) ~ 1e-12 of the cost.
+    v_scale = max(math.hypot(*case.v0), math.hypot(*case.vf))
+    size = max(case.dist, v_scale * tf)
+    if dm > LONG_HAUL_REL_TOL * size or dms * tf > LONG_HAUL_REL_TOL * size:
+        return False
+    m = case.m
+    alpha = kd / m
+    q = alpha * tf
+    gea = np.array(ge)
+    t0 = kd * k1 - m * gea
+    t1 = -2.0 * kd * alpha * lf
+    e = math.exp(-q)
+    # integral(1/2|T|^2) minus its eq.-(26) form: f1(Q) = (1 - E)/Q, f1(2Q) = (1 - E^2)/(2Q)
+    gap = 0.5 * tf * abs(2.0 * float(t0 @ t1) * e / q + float(t1 @ t1) * e * e / (2.0 * q))
+    return bool(gap <= LONG_HAUL_REL_TOL ** (4.0 / 3.0) * abs(cost))
 
 
 def _choose_method(case: _Case, problem: Problem, tf: float) -> Literal["exact", "long_haul"]:
