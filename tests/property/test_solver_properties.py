@@ -165,6 +165,8 @@ def _cost_tolerance(pb: dict, ref) -> float:
         + 0.5 * float(c @ c) * tf
         + pb["ci"] * tf
     )
+    if j == 0.0:  # a zero-length flight without gravity: J = 0, approx's abs 1e-12 applies
+        return 1e-12
     return max(1e-12, 64 * EPS * terms / j)
 
 
@@ -264,6 +266,11 @@ def test_free_time_is_local_minimum(pb: dict) -> None:
     assert sol.cost == pytest.approx(
         float(j0), rel=_cost_tolerance(pb, solve_mp(*args, tf, wind=pb["w"], dps=40))
     )
+    # and global, as far as a coarse log grid over [tf/30, 30 tf] can tell (J*(tf) may have
+    # two local minima: test_free_time_finds_the_global_minimum_when_there_are_two)
+    grid = np.geomspace(tf / 30, tf * 30, 25)
+    j_grid = min(cost_mp(*args, t, wind=pb["w"], dps=30) for t in grid)
+    assert j0 <= j_grid * (1 + 1e-12), f"grid J = {float(j_grid)!r} < J(tf) = {float(j0)!r}"
 
 
 @settings(PROFILE, max_examples=40)

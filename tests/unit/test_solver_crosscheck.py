@@ -419,3 +419,42 @@ def test_long_haul_peaks_agree_with_dense_sampling(q: float) -> None:
     tmax, _ = sol.trajectory.max_thrust()
     assert speed.max() * (1 - 1e-12) <= vmax <= speed.max() * (1 + 1e-7)
     assert thrust.max() * (1 - 1e-12) <= tmax <= thrust.max() * (1 + 1e-7)
+
+
+def test_free_time_finds_the_global_minimum_when_there_are_two() -> None:
+    # J*(tf) is not always unimodal: here (found by Hypothesis) it has a global minimum at
+    # tf = 0.12930 s (J = 1.09439) and a shallow local one at 0.55219 s (J = 5.50242), with a
+    # local maximum near 0.50 s in between. Both values checked with the mpmath closed form
+    # and the direct-transcription QP (Richardson N = 400/800: 1.0943937131680).
+    x0 = [0.0, 0.0, 1.402, 0.0, 0.0, 7.246]
+    xf = [0.0, 0.0, 1.999, 0.0, 0.0, 2.364]
+    m, kd, ci, g = 10**-0.75, 0.3651741272548377, 3.0, (0.0, 0.0, -9.81)
+    grid = np.linspace(0.05, 1.5, 291)
+    j_grid = np.array([float(cost_mp(x0, xf, m, kd, ci, g, t, dps=30)) for t in grid])
+    start, goal = states(x0, xf)
+    sol = solve(start, goal, vehicle(m, kd, ci, g), method="exact")
+    assert sol.status == "ok"
+    assert sol.cost <= j_grid.min() * (1 + 1e-12), (sol.duration_s, sol.cost)
+    assert sol.duration_s == pytest.approx(0.12930022721231604, rel=1e-6)
+    batch = solver.solve_many(np.array([x0]), np.array([xf]), vehicle(m, kd, ci, g))
+    assert batch.cost[0] <= j_grid.min() * (1 + 1e-12), (batch.duration_s[0], batch.cost[0])
+
+
+def test_peak_speed_of_extreme_q_long_haul_plan() -> None:
+    # Found by Hypothesis: rest-to-rest 134 m climb, m = 1 kg, kd = 356 kg/s, wind
+    # (0, 0, -0.973), C_I = 0, speed limit 1 m/s. The plan is long-haul at Q ≈ 4.8e4; its
+    # speed rises to ~1 m/s within ~0.01 s, yet max_speed() must report the true peak and the
+    # limit must hold at dense samples.
+    x0 = [0.0] * 6
+    xf = [0.0, 0.0, 133.951, 0.0, 0.0, 0.0]
+    start, goal = states(x0, xf)
+    veh = vehicle(1.0, 356.0, 0.0, (0.0, 0.0, -9.81), wind=(0.0, 0.0, -0.973))
+    for kw in ({"duration_s": 140.0}, {"max_speed_m_s": 1.0}):
+        sol = solve(start, goal, veh, **kw)
+        assert sol.status != "infeasible", sol.message
+        t = np.linspace(0.0, sol.duration_s, 400001)
+        speed = np.linalg.norm(sample(sol, t).velocity, axis=1)
+        vmax, tv = sol.trajectory.max_speed()
+        assert vmax >= speed.max() * (1 - 1e-12), (sol.method, vmax, tv, speed.max())
+        if "max_speed_m_s" in kw:
+            assert speed.max() <= 1.0 * (1 + 1e-9), (sol.method, sol.duration_s)
