@@ -242,7 +242,7 @@ def test_thrust_limit_respected_at_dense_samples(pb: dict, frac: float) -> None:
     t = np.linspace(0.0, sol.duration_s, 4001)
     thrust = np.linalg.norm(sample(sol, t).thrust, axis=1)
     assert thrust.max() <= limit * (1 + 1e-9)
-    if frac >= 1.0:
+    if frac > 1.0 + 1e-9:  # (at frac = 1 exactly, rounding may call the limit binding)
         assert sol.status == "ok"
 
 

@@ -440,15 +440,16 @@ def test_free_time_finds_the_global_minimum_when_there_are_two() -> None:
     assert batch.cost[0] <= j_grid.min() * (1 + 1e-12), (batch.duration_s[0], batch.cost[0])
 
 
-def test_peak_speed_of_extreme_q_long_haul_plan() -> None:
-    # Found by Hypothesis: rest-to-rest 134 m climb, m = 1 kg, kd = 356 kg/s, wind
-    # (0, 0, -0.973), C_I = 0, speed limit 1 m/s. The plan is long-haul at Q ≈ 4.8e4; its
-    # speed rises to ~1 m/s within ~0.01 s, yet max_speed() must report the true peak and the
-    # limit must hold at dense samples.
+@pytest.mark.parametrize("wind", [(0.0, 0.0, 0.0), (0.0, 0.0, -0.973)])
+def test_peak_speed_of_extreme_q_long_haul_plan(wind: tuple) -> None:
+    # Found by Hypothesis: rest-to-rest 134 m climb, m = 1 kg, kd = 356 kg/s, C_I = 0, speed
+    # limit 1 m/s. The plan is long-haul at Q ≈ 5e4 (cruise at ~0.96-1 m/s reached within
+    # ~0.01 s), yet max_speed() must report the true peak and the limit must hold at dense
+    # samples. (Q = 3.5e4 was fine; Q ≥ ~4.8e4 returned (0.0, 0.0), wind or not.)
     x0 = [0.0] * 6
     xf = [0.0, 0.0, 133.951, 0.0, 0.0, 0.0]
     start, goal = states(x0, xf)
-    veh = vehicle(1.0, 356.0, 0.0, (0.0, 0.0, -9.81), wind=(0.0, 0.0, -0.973))
+    veh = vehicle(1.0, 356.0, 0.0, (0.0, 0.0, -9.81), wind=wind)
     for kw in ({"duration_s": 140.0}, {"max_speed_m_s": 1.0}):
         sol = solve(start, goal, veh, **kw)
         assert sol.status != "infeasible", sol.message
@@ -458,3 +459,21 @@ def test_peak_speed_of_extreme_q_long_haul_plan() -> None:
         assert vmax >= speed.max() * (1 - 1e-12), (sol.method, vmax, tv, speed.max())
         if "max_speed_m_s" in kw:
             assert speed.max() <= 1.0 * (1 + 1e-9), (sol.method, sol.duration_s)
+
+
+def test_free_time_small_flight_without_time_weight_has_an_optimum() -> None:
+    # Found by Hypothesis: a 7 mm hop, kd = 0, C_I = 0, gravity on. J(tf) → ∞ at both ends
+    # (energy ∝ 1/tf³ at 0, hover cost ½ m²g² tf at ∞), so a finite optimum exists: the
+    # mpmath closed form has J = 5.4638 at tf ≈ 0.0192 s on a log grid.
+    x0 = [0.0, 0.0, -0.007, 0.0, 0.0, 0.302]
+    xf = [0.001, 0.001, 0.0, 0.0, 0.0, 0.482]
+    m, kd, ci, g = 1.0, 0.0, 0.0, (0.0, 0.0, -9.81)
+    start, goal = states(x0, xf)
+    sol = solve(start, goal, vehicle(m, kd, ci, g))
+    assert sol.status == "ok", sol.message
+    grid = np.geomspace(1e-4, 10.0, 301)
+    j_grid = np.array([float(cost_mp(x0, xf, m, kd, ci, g, t, dps=30)) for t in grid])
+    assert sol.cost <= j_grid.min() * (1 + 1e-12)
+    assert sol.cost == pytest.approx(
+        float(cost_mp(x0, xf, m, kd, ci, g, sol.duration_s)), rel=1e-11
+    )
