@@ -322,3 +322,50 @@ def test_aero_rule_fixed_duration_matches_mpmath(
     assert sol.drag_kg_s == pytest.approx(kd, rel=1e-14, abs=1e-300)
     ref = solve_mp(pb["x0"], pb["xf"], pb["m"], kd, pb["ci"], pb["g"], pb["tf"], dps=60)
     assert sol.cost == pytest.approx(float(ref.cost), rel=_cost_tolerance({**pb, "kd": kd}, ref))
+
+
+@settings(PROFILE, max_examples=60)
+@given(
+    pb=problems(q=st.just(0.0), windy=True),
+    cd=st.floats(0.05, 1.5),
+    length=log_uniform(0.05, 20.0),
+    rho=st.floats(0.3, 1.3),
+    vfac=st.one_of(st.none(), st.floats(1.01, 4.0)),
+)
+def test_aero_rule_free_time_is_a_minimum_of_its_own_cost(
+    pb: dict, cd: float, length: float, rho: float, vfac: float | None
+) -> None:
+    # rule (b): kd(tf) = coef·dist/tf, so J_b(tf) = J*(tf; kd(tf)); the free-time answer must
+    # be a local minimum of J_b (no limit) or the shortest duration meeting the limit
+    dist = math.dist(pb["x0"][:3], pb["xf"][:3])
+    coef = 0.5 * cd * rho * math.pi * length**2 / 4
+    v_bc = max(np.linalg.norm(pb["x0"][3:]), np.linalg.norm(pb["xf"][3:]), 0.5)
+    vlim = None if vfac is None else vfac * float(v_bc)
+    start, goal = states(pb["x0"], pb["xf"])
+    veh = vehicle(pb["m"], 0.0, pb["ci"], pb["g"], wind=pb["w"], aero=(cd, length, rho))
+    sol = solve(start, goal, veh, max_speed_m_s=vlim, method="exact")
+    event(f"aero free time: {sol.status}")
+    if sol.status == "infeasible":
+        assert sol.trajectory is None
+        assert sol.message
+        return
+    tf = sol.duration_s
+    assert sol.drag_kg_s == pytest.approx(coef * dist / tf, rel=1e-13, abs=1e-300)
+
+    def jb(t: float):
+        args = (pb["x0"], pb["xf"], pb["m"], coef * dist / t, pb["ci"], pb["g"], t)
+        return cost_mp(*args, wind=pb["w"], dps=40)
+
+    j0 = jb(tf)
+    assert sol.cost == pytest.approx(float(j0), rel=1e-10)
+    if sol.status == "ok":
+        for f in (1 - 1e-4, 1 + 1e-4):
+            assert jb(tf * f) >= j0 * (1 - 1e-15)
+    else:  # limit_binding: at the limit, and a slightly shorter flight breaks it
+        assert vlim is not None
+        assert sol.trajectory.max_speed()[0] == pytest.approx(vlim, rel=1e-8)
+        shorter = solve(start, goal, veh, duration_s=tf * (1 - 1e-6), method="exact")
+        assert shorter.trajectory.max_speed()[0] > vlim
+    t = np.linspace(0.0, tf, 2001)
+    if vlim is not None:
+        assert np.linalg.norm(sample(sol, t).velocity, axis=1).max() <= vlim * (1 + 1e-9)
