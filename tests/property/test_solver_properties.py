@@ -140,7 +140,7 @@ def test_boundary_conditions_met(pb: dict) -> None:
 
 
 @PROFILE
-@given(pb=problems())
+@given(pb=problems(windy=True))
 def test_auto_method_boundary_error_within_reported_defect(pb: dict) -> None:
     sol = _solve(pb, duration_s=pb["tf"])
     event(f"auto picked {sol.method}")
@@ -148,6 +148,14 @@ def test_auto_method_boundary_error_within_reported_defect(pb: dict) -> None:
     tol_p, _ = _scales(pb, pb["tf"])
     miss = float(np.linalg.norm(s.position[0] - np.asarray(pb["xf"][:3])))
     assert miss <= tol_p * math.sqrt(3) + sol.boundary_defect_m * (1 + 1e-6)
+    # and "auto" flies the approximation only where that is invisible: defect within the
+    # issue's 1e-9 of the flight's size, cost within ~1e-12 of the exact J (mpmath)
+    assert sol.boundary_defect_m <= tol_p * math.sqrt(3)
+    ref = solve_mp(
+        pb["x0"], pb["xf"], pb["m"], pb["kd"], pb["ci"], pb["g"], pb["tf"], wind=pb["w"], dps=40
+    )
+    rel = max(2e-12, _cost_tolerance(pb, ref))
+    assert sol.cost == pytest.approx(float(ref.cost), rel=rel), sol.method
 
 
 def _cost_tolerance(pb: dict, ref) -> float:

@@ -82,16 +82,17 @@ def test_fixed_time_cost(case: dict) -> None:
 
 @pytest.mark.parametrize("case", ALL)
 def test_fixed_time_cost_auto_method(case: dict) -> None:
-    # "auto" may pick long_haul, but only where its defect (∝ e^{-Q}) is below a tolerance,
-    # so the cost must still agree with the exact value (1e-9: allows a tiny defect).
+    # "auto" may pick long_haul, but only where its defect (∝ e^{-Q}) is negligible: the
+    # issue's boundary tolerance (1e-9 of the distance) and the file's J tolerance must hold
+    # whichever method it picked.
     start, goal, veh = case_problem(case)
     sol = solve(start, goal, veh, duration_s=case["inputs"]["tf"])
     assert sol.method in ("exact", "long_haul")
-    assert _rel(sol.cost, case["expected"]["J"]) <= 1e-9
+    assert _rel(sol.cost, case["expected"]["J"]) <= J_REL
     if sol.method == "exact":
         assert sol.boundary_defect_m == 0.0
     else:
-        assert sol.boundary_defect_m <= 1e-6 * math.dist(
+        assert sol.boundary_defect_m <= 1e-9 * math.dist(
             case["inputs"]["x0"][:3], case["inputs"]["xf"][:3]
         )
 
