@@ -377,3 +377,32 @@ def test_aero_rule_free_time_is_a_minimum_of_its_own_cost(
     t = np.linspace(0.0, tf, 2001)
     if vlim is not None:
         assert np.linalg.norm(sample(sol, t).velocity, axis=1).max() <= vlim * (1 + 1e-9)
+
+
+@PROFILE
+@given(
+    pb=problems(q=st.one_of(q_any, st.sampled_from([1e4, 5e4, 2e5])), windy=True),
+    method=st.sampled_from(["auto", "exact", "long_haul"]),
+)
+def test_reported_peaks_bound_dense_samples(pb: dict, method: str) -> None:
+    # Theorem 4's peak (and the thrust peak) can't be below any sampled value, and must be
+    # attained at the reported time. Only a lower bound is asserted against the samples: a
+    # narrow boundary-layer peak (width tf/Q) can fall between samples. Q up to 2e5: free-time
+    # and limit-stretched plans reach such Q (edgeQ_700's optimum has Q = 8e4).
+    q = pb["kd"] * pb["tf"] / pb["m"]
+    if method == "long_haul" and q < 3.0:
+        method = "exact"
+    sol = _solve(pb, duration_s=pb["tf"], method=method)
+    event(f"peaks: {sol.method}")
+    t = np.linspace(0.0, pb["tf"], 2001)
+    s = sample(sol, t)
+    at_speed = np.linalg.norm(s.velocity, axis=1)
+    at_thrust = np.linalg.norm(s.thrust, axis=1)
+    for name, (peak, when), vals in (
+        ("velocity", sol.trajectory.max_speed(), at_speed),
+        ("thrust", sol.trajectory.max_thrust(), at_thrust),
+    ):
+        assert peak >= vals.max() * (1 - 1e-12), (name, peak, when, vals.max(), t[vals.argmax()])
+        assert 0.0 <= when <= pb["tf"]
+        there = float(np.linalg.norm(getattr(sample(sol, [when]), name)[0]))
+        assert peak == pytest.approx(there, rel=1e-12), name
