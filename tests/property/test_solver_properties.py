@@ -281,29 +281,36 @@ def test_free_time_is_local_minimum(pb: dict) -> None:
     assert j0 <= j_grid * (1 + 1e-12), f"grid J = {float(j_grid)!r} < J(tf) = {float(j0)!r}"
 
 
-@settings(PROFILE, max_examples=40)
+@settings(PROFILE, max_examples=60)
 @given(
+    pb0=problems(windy=True).filter(lambda pb: not _no_time_pressure(pb)),
     rows=st.lists(
-        problems().filter(lambda pb: not (_same_state(pb) or _no_time_pressure(pb))),
+        st.tuples(state6, state6, log_uniform(1e-3, 1e4)).filter(
+            lambda r: not (r[0] == r[1] and not any(r[0][3:]))
+        ),
         min_size=1,
         max_size=12,
     ),
     free=st.booleans(),
+    aero=st.one_of(st.none(), st.just((0.3, 0.35, 1.225)), st.just((0.3, 2.54, 1.0251))),
 )
-def test_solve_many_agrees_with_solve(rows: list, free: bool) -> None:
-    # one vehicle per batch: take the first row's vehicle, each row keeps its own states/tf.
-    # Compared with the exact single solve: "auto" may pick the long-haul approximation,
-    # whose (reported) error the batch need not share (see test_auto_* in the cross-checks).
-    pb0 = rows[0]
-    veh = vehicle(pb0["m"], pb0["kd"], pb0["ci"], pb0["g"])
-    starts = np.array([r["x0"] for r in rows], float)
-    goals = np.array([r["xf"] for r in rows], float)
-    tfs = None if free else np.array([r["tf"] for r in rows], float)
+def test_solve_many_agrees_with_solve(
+    pb0: dict, rows: list, free: bool, aero: tuple | None
+) -> None:
+    # One vehicle (pb0's, optionally with the paper's drag rule) and a batch of start/goal
+    # states and durations. Compared with the exact single solve: "auto" may pick the
+    # long-haul approximation, whose (reported) error the batch need not share.
+    if aero is not None and any(r[0][:3] == r[1][:3] for r in rows):
+        return  # the drag rule needs a non-zero distance (a single solve says infeasible)
+    veh = vehicle(pb0["m"], pb0["kd"], pb0["ci"], pb0["g"], wind=pb0["w"], aero=aero)
+    starts = np.array([r[0] for r in rows], float)
+    goals = np.array([r[1] for r in rows], float)
+    tfs = None if free else np.array([r[2] for r in rows], float)
     batch = solve_many(starts, goals, veh, duration_s=tfs)
     assert np.shape(batch.cost) == (len(rows),)
     for k, r in enumerate(rows):
-        st_, gl = states(r["x0"], r["xf"])
-        one = solve(st_, gl, veh, duration_s=None if free else r["tf"], method="exact")
+        st_, gl = states(r[0], r[1])
+        one = solve(st_, gl, veh, duration_s=None if free else r[2], method="exact")
         # same maths, different vectorisation: costs to 1e-12. Free durations to 1e-8: J is
         # flat at the optimum, so root solvers stopping at slightly different |H| leave tf
         # different by ~|H|/J'' (seen: 1.5e-10 at Q ≈ 830) with no visible effect on J.
