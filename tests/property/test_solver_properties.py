@@ -311,11 +311,26 @@ def test_solve_many_agrees_with_solve(
     for k, r in enumerate(rows):
         st_, gl = states(r[0], r[1])
         one = solve(st_, gl, veh, duration_s=None if free else r[2], method="exact")
-        # same maths, different vectorisation: costs to 1e-12. Free durations to 1e-8: J is
-        # flat at the optimum, so root solvers stopping at slightly different |H| leave tf
-        # different by ~|H|/J'' (seen: 1.5e-10 at Q ≈ 830) with no visible effect on J.
-        assert batch.cost[k] == pytest.approx(one.cost, rel=1e-12)
-        assert batch.duration_s[k] == pytest.approx(one.duration_s, rel=1e-8 if free else 0)
+        # Same maths, different vectorisation: costs to 1e-12, or to J's own float64
+        # conditioning where its terms cancel (seen: a drag-supported 3 mm descent at
+        # Q = 4e7, J = 2.7e-4 out of terms ~1e4). Free durations to the reference file's
+        # tf_opt tolerance 1e-7: J is flat at the optimum, so root solvers stopping at
+        # slightly different |H| leave tf different by ~|H|/J'' (seen: 1.8e-8 at Q ≈ 8e3)
+        # with J equal to 16 digits.
+        pbk = {**pb0, "x0": r[0], "xf": r[1], "kd": one.drag_kg_s}
+        ref = solve_mp(
+            r[0],
+            r[1],
+            pb0["m"],
+            one.drag_kg_s,
+            pb0["ci"],
+            pb0["g"],
+            one.duration_s,
+            wind=pb0["w"],
+            dps=30,
+        )
+        assert batch.cost[k] == pytest.approx(one.cost, rel=_cost_tolerance(pbk, ref))
+        assert batch.duration_s[k] == pytest.approx(one.duration_s, rel=1e-7 if free else 0)
 
 
 @PROFILE

@@ -477,3 +477,41 @@ def test_free_time_small_flight_without_time_weight_has_an_optimum() -> None:
     assert sol.cost == pytest.approx(
         float(cost_mp(x0, xf, m, kd, ci, g, sol.duration_s)), rel=1e-11
     )
+
+
+TILTED_G = (0.0, 5.87331084309411, -6.254984087912343)
+
+
+def test_free_time_global_minimum_drag_free_tilted_gravity() -> None:
+    # Found by Hypothesis: kd = 0, C_I = 0, a tilted gravity vector. J*(tf) has local minima at
+    # tf ≈ 1.029 s (J = 350.395) and ≈ 3.398 s (J = 356.842) on an mpmath grid; the free-time
+    # answer must be the global one.
+    x0 = [-13.373, 0.0, 0.0, 0.0, 6.423, -13.373]
+    xf = [-13.373, 0.0, -8.975, 0.0, 6.423, -8.975]
+    start, goal = states(x0, xf)
+    veh = vehicle(1.0, 0.0, 0.0, TILTED_G)
+    grid = np.geomspace(0.2, 20.0, 401)
+    j_grid = np.array([float(cost_mp(x0, xf, 1.0, 0.0, 0.0, TILTED_G, t, dps=30)) for t in grid])
+    sol = solve(start, goal, veh)
+    assert sol.status == "ok", sol.message
+    assert sol.cost <= j_grid.min() * (1 + 1e-12), (sol.duration_s, sol.cost)
+    batch = solver.solve_many(np.array([x0]), np.array([xf]), veh)
+    assert batch.cost[0] <= j_grid.min() * (1 + 1e-12), (batch.duration_s[0], batch.cost[0])
+
+
+def test_free_time_solve_finds_the_optimum_that_solve_many_finds() -> None:
+    # Found by Hypothesis: kd = 0, C_I = 0, tilted gravity, a 10.5 m flight. J*(tf) has one
+    # minimum (tf ≈ 0.962 s, J ≈ 224.53 on an mpmath grid; solve_many returns it), but solve
+    # answered "infeasible: no finite optimal duration found (dJ/dtf does not change sign)".
+    x0 = [-13.372, 0.0, 0.0, 0.0, 5.082, -13.372]
+    xf = [-13.372, 0.0, -10.545, 0.0, 5.082, -10.545]
+    start, goal = states(x0, xf)
+    veh = vehicle(1.0, 0.0, 0.0, TILTED_G)
+    sol = solve(start, goal, veh)
+    assert sol.status == "ok", sol.message
+    batch = solver.solve_many(np.array([x0]), np.array([xf]), veh)
+    assert sol.duration_s == pytest.approx(batch.duration_s[0], rel=1e-7)
+    assert sol.cost == pytest.approx(batch.cost[0], rel=1e-12)
+    j_opt = float(cost_mp(x0, xf, 1.0, 0.0, 0.0, TILTED_G, sol.duration_s, dps=30))
+    for f in (1 - 1e-4, 1 + 1e-4):
+        assert float(cost_mp(x0, xf, 1.0, 0.0, 0.0, TILTED_G, sol.duration_s * f, dps=30)) >= j_opt
