@@ -40,17 +40,27 @@ def pin_one_core() -> str:
         return "not pinned"
 
 
-def per_call_ns(fn: Callable[[int], object], n_calls: int, repeats: int) -> np.ndarray:
-    """Time blocks of n_calls calls fn(k) (k cycles over the K problems); ns per call."""
-    for k in range(min(n_calls, 64)):  # warm-up
+def block_ns(fn: Callable[[int], object], n_calls: int) -> float:
+    """One block of n_calls calls fn(k) (k cycles over the K problems); ns per call."""
+    t0 = time.perf_counter_ns()
+    for k in range(n_calls):
         fn(k % K)
-    out = np.empty(repeats)
-    for r in range(repeats):
-        t0 = time.perf_counter_ns()
-        for k in range(n_calls):
+    return (time.perf_counter_ns() - t0) / n_calls
+
+
+def interleaved_medians(
+    fns: dict[str, tuple[Callable[[int], object], int]], repeats: int
+) -> dict[str, float]:
+    """Median ns per call of each fn, timing one block of each in turn per repetition, so a
+    load change on the shared machine hits all of them alike (fair ratios)."""
+    for fn, n_calls in fns.values():  # warm-up
+        for k in range(min(n_calls, 64)):
             fn(k % K)
-        out[r] = (time.perf_counter_ns() - t0) / n_calls
-    return out
+    out: dict[str, list[float]] = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, (fn, n_calls) in fns.items():
+            out[name].append(block_ns(fn, n_calls))
+    return {name: float(np.median(v)) for name, v in out.items()}
 
 
 def random_problems(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -72,12 +82,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, help="also write the table to this file")
     args = ap.parse_args(argv)
     pin = pin_one_core()
-    reps = 7 if args.quick else 25
+    reps = 9 if args.quick else 41
 
     import ruckig
     import scipy
-    from mavtraj.solver import BoundaryState, Vehicle, solve, solve_many
 
+    from mavtraj.solver import BoundaryState, Vehicle, solve, solve_many
     from tests._reference.transcription import solve_transcription
 
     rng = np.random.default_rng(20261213)
@@ -116,19 +126,28 @@ def main(argv: list[str] | None = None) -> int:
     def free(k: int) -> object:
         return solve(bs[k][0], bs[k][1], veh)
 
-    rows: list[tuple[str, float, str, str]] = []  # (what, median, unit, target)
-    t_ruckig = float(np.median(per_call_ns(ruckig_calc, 2000, reps))) / 1e3
-    rows.append(("ruckig `calculate()` (3 DoF, time-optimal)", t_ruckig, "µs", "baseline"))
-    t_fixed = float(np.median(per_call_ns(fixed, 1000, reps))) / 1e3
-    rows.append(("mavtraj `solve`, fixed duration", t_fixed, "µs", "≤ 1.0× ruckig"))
-    t_free = float(np.median(per_call_ns(free, 300, reps))) / 1e3
-    rows.append(("mavtraj `solve`, free time", t_free, "µs", "≤ 5× ruckig"))
-
     sol = solve(bs[0][0], bs[0][1], veh, duration_s=tf_list[0])
     t1000 = np.linspace(0.0, sol.duration_s, 1000)
     samp = sol.trajectory.sample
-    t_samp = float(np.median(per_call_ns(lambda _k: samp(t1000), 500, reps))) / 1e3
-    rows.append(("`trajectory.sample`, 1000 points", t_samp, "µs", "≤ 50 µs"))
+
+    med = interleaved_medians(
+        {
+            "ruckig": (ruckig_calc, 2000),
+            "fixed": (fixed, 1000),
+            "free": (free, 300),
+            "sample": (lambda _k: samp(t1000), 300),
+        },
+        reps,
+    )
+    t_ruckig, t_fixed, t_free, t_samp = (
+        med[k] / 1e3 for k in ("ruckig", "fixed", "free", "sample")
+    )
+    rows: list[tuple[str, float, str, str]] = [  # (what, median, unit, target)
+        ("ruckig `calculate()` (3 DoF, time-optimal)", t_ruckig, "µs", "baseline"),
+        ("mavtraj `solve`, fixed duration", t_fixed, "µs", "≤ 1.0× ruckig"),
+        ("mavtraj `solve`, free time", t_free, "µs", "≤ 5× ruckig"),
+        ("`trajectory.sample`, 1000 points", t_samp, "µs", "≤ 50 µs"),
+    ]
 
     n_tr = 200
 
@@ -137,7 +156,8 @@ def main(argv: list[str] | None = None) -> int:
             list(starts[k]), list(goals[k]), 1.388, 0.08, 10.0, (0.0, 0.0, -9.81), tf_list[k], n_tr
         )
 
-    t_tr = float(np.median(per_call_ns(transcription, 5, max(3, reps // 5)))) / 1e3
+    transcription(0)  # warm-up
+    t_tr = float(np.median([block_ns(transcription, 5) for _ in range(max(3, reps // 5))])) / 1e3
     rows.append((f"scipy direct transcription QP (N = {n_tr}, sparse KKT)", t_tr, "µs", "—"))
 
     sizes = [10**5] if args.quick else [10**5, 10**6]
@@ -192,7 +212,8 @@ def main(argv: list[str] | None = None) -> int:
         f"ruckig {getattr(ruckig, '__version__', '?')}; {platform.machine()} "
         f"({os.cpu_count()} CPUs visible, {pin}); OPENBLAS_CORETYPE="
         f"{os.environ.get('OPENBLAS_CORETYPE', '(unset)')} (left as set); "
-        f"{'quick' if args.quick else 'full'} run, {reps} repetitions of blocks, medians; "
+        f"{'quick' if args.quick else 'full'} run, {reps} interleaved repetitions of blocks, "
+        "medians; "
         f"{K} distinct pre-built problems cycled."
     )
     text = "\n".join([env, "", *lines, "", *verdict])
