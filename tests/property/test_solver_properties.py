@@ -204,6 +204,19 @@ def test_samples_match_mpmath_at_extreme_q(pb: dict) -> None:
         assert np.max(np.abs(s.thrust[k] - r["T"])) <= 1e-9 * tscale + 1e-9 * pb["m"] * tol_v
 
 
+def _feasible_grid(pb: dict, around: float, kind: str, limit: float) -> list[tuple[float, float]]:
+    """(duration, J) of fixed-duration solves on a log grid around ``around`` whose peak
+    speed/thrust respects ``limit``: what a limit-aware answer must not be beaten by."""
+    out = []
+    for tf in np.geomspace(around / 10, around * 10, 41):
+        sol = _solve(pb, duration_s=float(tf), method="exact")
+        tr = sol.trajectory
+        peak = tr.max_speed()[0] if kind == "speed" else tr.max_thrust()[0]
+        if peak <= limit:
+            out.append((float(tf), sol.cost))
+    return out
+
+
 @PROFILE
 @given(pb=problems(windy=True), frac=st.floats(0.3, 1.5))
 def test_speed_limit_respected_at_dense_samples(pb: dict, frac: float) -> None:
@@ -216,6 +229,9 @@ def test_speed_limit_respected_at_dense_samples(pb: dict, frac: float) -> None:
         return
     if limit < v_bc:
         assert sol.status == "infeasible"
+    if limit > v_bc * (1 + 1e-6) and not _no_time_pressure(pb):
+        # slow enough flights exist above the boundary speeds: never infeasible
+        assert sol.status != "infeasible", sol.message
     if sol.status == "infeasible":
         assert sol.trajectory is None
         assert sol.message
@@ -228,6 +244,9 @@ def test_speed_limit_respected_at_dense_samples(pb: dict, frac: float) -> None:
     if sol.status == "ok":  # non-binding: it is the unconstrained optimum
         free = _solve(pb)
         assert sol.duration_s == pytest.approx(free.duration_s, rel=1e-9)
+    else:  # binding: no feasible duration on a grid is cheaper
+        grid = _feasible_grid(pb, sol.duration_s, "speed", limit)
+        assert all(j >= sol.cost * (1 - 1e-9) for _, j in grid), (sol.duration_s, sol.cost, grid)
 
 
 @PROFILE
@@ -246,12 +265,17 @@ def test_thrust_limit_respected_at_dense_samples(pb: dict, frac: float) -> None:
     if sol.status == "infeasible":
         assert sol.trajectory is None
         assert sol.message
+        # then no duration may respect the limit (checked on a grid around the free optimum)
+        assert not _feasible_grid(pb, free.duration_s, "thrust", limit), sol.message
         return
     t = np.linspace(0.0, sol.duration_s, 4001)
     thrust = np.linalg.norm(sample(sol, t).thrust, axis=1)
     assert thrust.max() <= limit * (1 + 1e-9)
     if frac > 1.0 + 1e-9:  # (at frac = 1 exactly, rounding may call the limit binding)
         assert sol.status == "ok"
+    if sol.status == "limit_binding":  # no feasible duration on a grid is cheaper
+        grid = _feasible_grid(pb, sol.duration_s, "thrust", limit)
+        assert all(j >= sol.cost * (1 - 1e-9) for _, j in grid), (sol.duration_s, sol.cost, grid)
 
 
 @PROFILE
