@@ -399,6 +399,9 @@ def test_aero_rule_free_time_is_a_minimum_of_its_own_cost(
     veh = vehicle(pb["m"], 0.0, pb["ci"], pb["g"], wind=pb["w"], aero=(cd, length, rho))
     sol = solve(start, goal, veh, max_speed_m_s=vlim, method="exact")
     event(f"aero free time: {sol.status}")
+    if pb["ci"] == 0.0 and not any(pb["g"]) and not any(pb["w"]) and vfac is None:
+        # no time pressure at all: J_b(tf) → 0 as tf → ∞, no finite optimum
+        assert sol.status == "infeasible", (sol.duration_s, sol.cost)
     if sol.status == "infeasible":
         assert sol.trajectory is None
         assert sol.message

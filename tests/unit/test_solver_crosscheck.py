@@ -515,3 +515,15 @@ def test_free_time_solve_finds_the_optimum_that_solve_many_finds() -> None:
     j_opt = float(cost_mp(x0, xf, 1.0, 0.0, 0.0, TILTED_G, sol.duration_s, dps=30))
     for f in (1 - 1e-4, 1 + 1e-4):
         assert float(cost_mp(x0, xf, 1.0, 0.0, 0.0, TILTED_G, sol.duration_s * f, dps=30)) >= j_opt
+
+
+def test_aero_rule_without_time_pressure_has_no_optimum() -> None:
+    # g = 0, C_I = 0, no wind, the paper's drag rule: J_b(tf) = ∫½|u|² only, which falls to 0
+    # as tf → ∞, so there is no finite optimum; with a fixed kd the solver says so
+    # ("infeasible"), with the rule it returned "ok" at tf = 6.6e36 s.
+    start, goal = states([0.0] * 6, [10.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    fixed = solve(start, goal, vehicle(1.0, 0.1, 0.0, (0.0, 0.0, 0.0)))
+    assert fixed.status == "infeasible"
+    rule = solve(start, goal, vehicle(1.0, 0.0, 0.0, (0.0, 0.0, 0.0), aero=(0.3, 0.35, 1.225)))
+    assert rule.status == "infeasible", (rule.duration_s, rule.cost)
+    assert rule.trajectory is None
