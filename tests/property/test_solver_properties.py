@@ -455,3 +455,34 @@ def test_reported_peaks_bound_dense_samples(pb: dict, method: str) -> None:
         assert 0.0 <= when <= pb["tf"]
         there = float(np.linalg.norm(getattr(sample(sol, [when]), name)[0]))
         assert peak == pytest.approx(there, rel=1e-12), name
+
+
+def _tilt_deg(thrust: np.ndarray, g: tuple) -> np.ndarray:
+    up = -np.asarray(g, float) / np.linalg.norm(g)
+    along = thrust @ up
+    across = np.linalg.norm(thrust - np.outer(along, up), axis=1)
+    return np.degrees(np.arctan2(across, along))
+
+
+@PROFILE
+@given(pb=problems(windy=True), lim=st.one_of(st.none(), st.floats(5.0, 85.0)))
+def test_tilt_peak_and_limit_against_dense_samples(pb: dict, lim: float | None) -> None:
+    # the thrust's angle from "up" (-g): the reported peak bounds every sample, and a tilt
+    # limit (free time) holds at dense samples whenever the answer is not infeasible
+    if not any(pb["g"]):
+        return  # tilt needs gravity to define "up" (the solver rejects it)
+    if lim is None:
+        sol = _solve(pb, duration_s=pb["tf"], method="exact")
+    else:
+        sol = _solve(pb, max_tilt_deg=lim)
+        event(f"tilt limit: {sol.status}")
+        if sol.status == "infeasible":
+            assert sol.trajectory is None
+            assert sol.message
+            return
+    t = np.linspace(0.0, sol.duration_s, 4001)
+    tilt = _tilt_deg(sample(sol, t).thrust, pb["g"])
+    peak, when = sol.trajectory.max_tilt()
+    assert peak >= tilt.max() - 1e-9, (peak, when, tilt.max(), t[tilt.argmax()])
+    if lim is not None:
+        assert tilt.max() <= lim + 1e-9

@@ -527,3 +527,66 @@ def test_aero_rule_without_time_pressure_has_no_optimum() -> None:
     rule = solve(start, goal, vehicle(1.0, 0.0, 0.0, (0.0, 0.0, 0.0), aero=(0.3, 0.35, 1.225)))
     assert rule.status == "infeasible", (rule.duration_s, rule.cost)
     assert rule.trajectory is None
+
+
+def test_max_tilt_beyond_90_degrees_is_not_at_an_end() -> None:
+    # kd = 0, so the thrust is m(a - g) of the classic cubic (written out independently):
+    # a 1.635 m rest-to-rest sideways move while accelerating downward at 2 g, in 1 s.
+    # T(t) runs from (9.81, 0, -9.81) to (-9.81, 0, -9.81) through (0, 0, -9.81): tilt 135°
+    # at both ends, 180° (pointing straight down) at t = 0.5 s. The end-point argument
+    # (convex cone) only holds for angles below 90°.
+    x0 = [0.0] * 6
+    xf = [1.635, 0.0, -9.81, 0.0, 0.0, -19.62]
+    g = np.array([0.0, 0.0, -9.81])
+    start, goal = states(x0, xf)
+    sol = solve(start, goal, vehicle(1.0, 0.0, 10.0, tuple(g)), duration_s=1.0)
+    t = np.linspace(0.0, 1.0, 10001)
+    _, _, a = cubic_min_energy(x0, xf, 1.0, t)
+    thrust = a - g
+    along = -thrust @ (g / 9.81)
+    across = np.linalg.norm(thrust - np.outer(along, -g / 9.81), axis=1)
+    tilt = np.degrees(np.arctan2(across, along))
+    assert tilt.max() == pytest.approx(180.0, abs=1e-9)
+    peak, when = sol.trajectory.max_tilt()
+    assert peak == pytest.approx(tilt.max(), abs=1e-6), (peak, when)
+
+
+def _thrust_feasible_grid(start, goal, veh, limit: float, lo: float, hi: float) -> list:
+    out = []
+    for t in np.geomspace(lo, hi, 400):
+        s = solve(start, goal, veh, duration_s=float(t), method="exact")
+        if s.trajectory.max_thrust()[0] <= limit:
+            out.append((float(t), s.cost))
+    return out
+
+
+def test_thrust_limit_infeasible_although_a_window_of_durations_is_feasible() -> None:
+    # Found by Hypothesis: the limit (0.75 × the free optimum's peak, 5.276 N) is below the
+    # hover thrust m|g| = 6.32 N, so long flights can't meet it, but short, partly ballistic
+    # ones can: fixed-duration solves in tf ∈ [0.082, 0.106] s peak below the limit
+    # (cheapest J = 0.7513 at 0.0822 s). The solver answered "infeasible: no duration up to
+    # 1.5e11 s respects the limits".
+    start, goal = states([0.0, 0.0, -0.005, 0.002, 0.0, 0.0], [0.0, 0.0, 0.004, 0.0, 0.013, 0.183])
+    veh = vehicle(1.0, 0.0, 0.0, (0.0, 2.0, 6.0))
+    limit = 5.276045668664458
+    feasible = _thrust_feasible_grid(start, goal, veh, limit, 1e-3, 10.0)
+    assert feasible  # the independent scan: such durations exist
+    sol = solve(start, goal, veh, max_thrust_n=limit)
+    assert sol.status != "infeasible", sol.message
+    assert sol.trajectory.max_thrust()[0] <= limit * (1 + 1e-9)
+    assert sol.cost <= min(j for _, j in feasible) * (1 + 1e-9)
+
+
+def test_thrust_limit_answer_is_the_cheapest_feasible_duration() -> None:
+    # Found by Hypothesis: with kd = 50 kg/s and an updraft, the feasible durations under
+    # max_thrust_n = 24.94 N (0.75 × the free optimum's peak) are not one interval: a window
+    # *shorter* than the free optimum (0.0108 s) is feasible too, from 0.0082 s, with
+    # J = 2.014 at 0.0086 s; the solver stretched to 0.0326 s, J = 2.433.
+    start, goal = states([0.0, 0.0, -0.001, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, 0.225])
+    veh = vehicle(1.0, 50.0, 0.0, (0.0, 0.0, -9.81), wind=(0.0, 0.0, 0.404))
+    free = solve(start, goal, veh)
+    limit = 0.75 * free.trajectory.max_thrust()[0]
+    feasible = _thrust_feasible_grid(start, goal, veh, limit, 1e-4, 1.0)
+    sol = solve(start, goal, veh, max_thrust_n=limit)
+    assert sol.status == "limit_binding"
+    assert sol.cost <= min(j for _, j in feasible) * (1 + 1e-9), (sol.duration_s, sol.cost)
