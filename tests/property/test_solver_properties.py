@@ -1,8 +1,15 @@
 """Hypothesis properties of mavtraj.solver over random 3-D problems.
 
-Random start/goal states, masses 0.1-1000 kg, drag from exactly 0 to Q = kd·tf/m = 800,
-durations, gravity vectors, time weights. Deterministic (derandomize=True, no database) so
-failures reproduce; every failing example is printed by Hypothesis as pasteable input.
+Random start/goal states (mm and mm/s resolution, up to 1 km and 40 m/s per axis), masses
+0.1-1000 kg, drag from exactly 0 to Q = kd·tf/m = 800 (2e5 for the peak checks), durations
+1 ms-10^4 s, gravity vectors (z-up, NED, arbitrary), time weights 0-100, winds up to 20 m/s.
+Deterministic (derandomize=True, no database) so failures reproduce; every failing example
+is printed by Hypothesis as pasteable input. The independent references are the mpmath
+closed form (tests/_reference/mp_closed_form.py) and dense sampling.
+
+Longer random runs (max_examples 1000-2000, derandomize=False) found the solver
+disagreements listed in tests/_reference/FINDINGS.md; the deterministic tests for them live
+in tests/unit/test_solver_crosscheck.py.
 """
 
 from __future__ import annotations
