@@ -1,8 +1,15 @@
 """Hypothesis properties of mavtraj.solver over random 3-D problems.
 
-Random start/goal states, masses 0.1-1000 kg, drag from exactly 0 to Q = kd·tf/m = 800,
-durations, gravity vectors, time weights. Deterministic (derandomize=True, no database) so
-failures reproduce; every failing example is printed by Hypothesis as pasteable input.
+Random start/goal states (mm and mm/s resolution, up to 1 km and 40 m/s per axis), masses
+0.1-1000 kg, drag from exactly 0 to Q = kd·tf/m = 800 (2e5 for the peak checks), durations
+1 ms-10^4 s, gravity vectors (z-up, NED, arbitrary), time weights 0-100, winds up to 20 m/s.
+Deterministic (derandomize=True, no database) so failures reproduce; every failing example
+is printed by Hypothesis as pasteable input. The independent references are the mpmath
+closed form (tests/_reference/mp_closed_form.py) and dense sampling.
+
+Longer random runs (max_examples 1000-2000, derandomize=False) found the solver
+disagreements listed in tests/_reference/FINDINGS.md; the deterministic tests for them live
+in tests/unit/test_solver_crosscheck.py.
 """
 
 from __future__ import annotations
@@ -62,7 +69,7 @@ wind = st.one_of(
 @st.composite
 def problems(draw: st.DrawFn, q: st.SearchStrategy[float] = q_any, windy: bool = False) -> dict:
     m = draw(log_uniform(0.1, 1000.0))
-    tf = draw(log_uniform(0.05, 500.0))
+    tf = draw(log_uniform(1e-3, 1e4))
     qv = draw(q)
     return {
         "x0": draw(state6),
@@ -140,7 +147,7 @@ def test_boundary_conditions_met(pb: dict) -> None:
 
 
 @PROFILE
-@given(pb=problems())
+@given(pb=problems(windy=True))
 def test_auto_method_boundary_error_within_reported_defect(pb: dict) -> None:
     sol = _solve(pb, duration_s=pb["tf"])
     event(f"auto picked {sol.method}")
@@ -148,6 +155,14 @@ def test_auto_method_boundary_error_within_reported_defect(pb: dict) -> None:
     tol_p, _ = _scales(pb, pb["tf"])
     miss = float(np.linalg.norm(s.position[0] - np.asarray(pb["xf"][:3])))
     assert miss <= tol_p * math.sqrt(3) + sol.boundary_defect_m * (1 + 1e-6)
+    # and "auto" flies the approximation only where that is invisible: defect within the
+    # issue's 1e-9 of the flight's size, cost within ~1e-12 of the exact J (mpmath)
+    assert sol.boundary_defect_m <= tol_p * math.sqrt(3)
+    ref = solve_mp(
+        pb["x0"], pb["xf"], pb["m"], pb["kd"], pb["ci"], pb["g"], pb["tf"], wind=pb["w"], dps=40
+    )
+    rel = max(2e-12, _cost_tolerance(pb, ref))
+    assert sol.cost == pytest.approx(float(ref.cost), rel=rel), sol.method
 
 
 def _cost_tolerance(pb: dict, ref) -> float:
@@ -165,6 +180,8 @@ def _cost_tolerance(pb: dict, ref) -> float:
         + 0.5 * float(c @ c) * tf
         + pb["ci"] * tf
     )
+    if j == 0.0:  # a zero-length flight without gravity: J = 0, approx's abs 1e-12 applies
+        return 1e-12
     return max(1e-12, 64 * EPS * terms / j)
 
 
@@ -194,6 +211,19 @@ def test_samples_match_mpmath_at_extreme_q(pb: dict) -> None:
         assert np.max(np.abs(s.thrust[k] - r["T"])) <= 1e-9 * tscale + 1e-9 * pb["m"] * tol_v
 
 
+def _feasible_grid(pb: dict, around: float, kind: str, limit: float) -> list[tuple[float, float]]:
+    """(duration, J) of fixed-duration solves on a log grid around ``around`` whose peak
+    speed/thrust respects ``limit``: what a limit-aware answer must not be beaten by."""
+    out = []
+    for tf in np.geomspace(around / 10, around * 10, 41):
+        sol = _solve(pb, duration_s=float(tf), method="exact")
+        tr = sol.trajectory
+        peak = tr.max_speed()[0] if kind == "speed" else tr.max_thrust()[0]
+        if peak <= limit:
+            out.append((float(tf), sol.cost))
+    return out
+
+
 @PROFILE
 @given(pb=problems(windy=True), frac=st.floats(0.3, 1.5))
 def test_speed_limit_respected_at_dense_samples(pb: dict, frac: float) -> None:
@@ -206,6 +236,9 @@ def test_speed_limit_respected_at_dense_samples(pb: dict, frac: float) -> None:
         return
     if limit < v_bc:
         assert sol.status == "infeasible"
+    if limit > v_bc * (1 + 1e-6) and not _no_time_pressure(pb):
+        # slow enough flights exist above the boundary speeds: never infeasible
+        assert sol.status != "infeasible", sol.message
     if sol.status == "infeasible":
         assert sol.trajectory is None
         assert sol.message
@@ -218,6 +251,9 @@ def test_speed_limit_respected_at_dense_samples(pb: dict, frac: float) -> None:
     if sol.status == "ok":  # non-binding: it is the unconstrained optimum
         free = _solve(pb)
         assert sol.duration_s == pytest.approx(free.duration_s, rel=1e-9)
+    else:  # binding: no feasible duration on a grid is cheaper
+        grid = _feasible_grid(pb, sol.duration_s, "speed", limit)
+        assert all(j >= sol.cost * (1 - 1e-9) for _, j in grid), (sol.duration_s, sol.cost, grid)
 
 
 @PROFILE
@@ -236,12 +272,17 @@ def test_thrust_limit_respected_at_dense_samples(pb: dict, frac: float) -> None:
     if sol.status == "infeasible":
         assert sol.trajectory is None
         assert sol.message
+        # then no duration may respect the limit (checked on a grid around the free optimum)
+        assert not _feasible_grid(pb, free.duration_s, "thrust", limit), sol.message
         return
     t = np.linspace(0.0, sol.duration_s, 4001)
     thrust = np.linalg.norm(sample(sol, t).thrust, axis=1)
     assert thrust.max() <= limit * (1 + 1e-9)
-    if frac >= 1.0:
+    if frac > 1.0 + 1e-9:  # (at frac = 1 exactly, rounding may call the limit binding)
         assert sol.status == "ok"
+    if sol.status == "limit_binding":  # no feasible duration on a grid is cheaper
+        grid = _feasible_grid(pb, sol.duration_s, "thrust", limit)
+        assert all(j >= sol.cost * (1 - 1e-9) for _, j in grid), (sol.duration_s, sol.cost, grid)
 
 
 @PROFILE
@@ -264,36 +305,63 @@ def test_free_time_is_local_minimum(pb: dict) -> None:
     assert sol.cost == pytest.approx(
         float(j0), rel=_cost_tolerance(pb, solve_mp(*args, tf, wind=pb["w"], dps=40))
     )
+    # and global, as far as a coarse log grid over [tf/30, 30 tf] can tell (J*(tf) may have
+    # two local minima: test_free_time_finds_the_global_minimum_when_there_are_two)
+    grid = np.geomspace(tf / 30, tf * 30, 25)
+    j_grid = min(cost_mp(*args, t, wind=pb["w"], dps=30) for t in grid)
+    assert j0 <= j_grid * (1 + 1e-12), f"grid J = {float(j_grid)!r} < J(tf) = {float(j0)!r}"
 
 
-@settings(PROFILE, max_examples=40)
+@settings(PROFILE, max_examples=60)
 @given(
+    pb0=problems(windy=True).filter(lambda pb: not _no_time_pressure(pb)),
     rows=st.lists(
-        problems().filter(lambda pb: not (_same_state(pb) or _no_time_pressure(pb))),
+        st.tuples(state6, state6, log_uniform(1e-3, 1e4)).filter(
+            lambda r: not (r[0] == r[1] and not any(r[0][3:]))
+        ),
         min_size=1,
         max_size=12,
     ),
     free=st.booleans(),
+    aero=st.one_of(st.none(), st.just((0.3, 0.35, 1.225)), st.just((0.3, 2.54, 1.0251))),
 )
-def test_solve_many_agrees_with_solve(rows: list, free: bool) -> None:
-    # one vehicle per batch: take the first row's vehicle, each row keeps its own states/tf.
-    # Compared with the exact single solve: "auto" may pick the long-haul approximation,
-    # whose (reported) error the batch need not share (see test_auto_* in the cross-checks).
-    pb0 = rows[0]
-    veh = vehicle(pb0["m"], pb0["kd"], pb0["ci"], pb0["g"])
-    starts = np.array([r["x0"] for r in rows], float)
-    goals = np.array([r["xf"] for r in rows], float)
-    tfs = None if free else np.array([r["tf"] for r in rows], float)
+def test_solve_many_agrees_with_solve(
+    pb0: dict, rows: list, free: bool, aero: tuple | None
+) -> None:
+    # One vehicle (pb0's, optionally with the paper's drag rule) and a batch of start/goal
+    # states and durations. Compared with the exact single solve: "auto" may pick the
+    # long-haul approximation, whose (reported) error the batch need not share.
+    if aero is not None and any(r[0][:3] == r[1][:3] for r in rows):
+        return  # the drag rule needs a non-zero distance (a single solve says infeasible)
+    veh = vehicle(pb0["m"], pb0["kd"], pb0["ci"], pb0["g"], wind=pb0["w"], aero=aero)
+    starts = np.array([r[0] for r in rows], float)
+    goals = np.array([r[1] for r in rows], float)
+    tfs = None if free else np.array([r[2] for r in rows], float)
     batch = solve_many(starts, goals, veh, duration_s=tfs)
     assert np.shape(batch.cost) == (len(rows),)
     for k, r in enumerate(rows):
-        st_, gl = states(r["x0"], r["xf"])
-        one = solve(st_, gl, veh, duration_s=None if free else r["tf"], method="exact")
-        # same maths, different vectorisation: costs to 1e-12. Free durations to 1e-8: J is
-        # flat at the optimum, so root solvers stopping at slightly different |H| leave tf
-        # different by ~|H|/J'' (seen: 1.5e-10 at Q ≈ 830) with no visible effect on J.
-        assert batch.cost[k] == pytest.approx(one.cost, rel=1e-12)
-        assert batch.duration_s[k] == pytest.approx(one.duration_s, rel=1e-8 if free else 0)
+        st_, gl = states(r[0], r[1])
+        one = solve(st_, gl, veh, duration_s=None if free else r[2], method="exact")
+        # Same maths, different vectorisation: costs to 1e-12, or to J's own float64
+        # conditioning where its terms cancel (seen: a drag-supported 3 mm descent at
+        # Q = 4e7, J = 2.7e-4 out of terms ~1e4). Free durations to the reference file's
+        # tf_opt tolerance 1e-7: J is flat at the optimum, so root solvers stopping at
+        # slightly different |H| leave tf different by ~|H|/J'' (seen: 1.8e-8 at Q ≈ 8e3)
+        # with J equal to 16 digits.
+        pbk = {**pb0, "x0": r[0], "xf": r[1], "kd": one.drag_kg_s}
+        ref = solve_mp(
+            r[0],
+            r[1],
+            pb0["m"],
+            one.drag_kg_s,
+            pb0["ci"],
+            pb0["g"],
+            one.duration_s,
+            wind=pb0["w"],
+            dps=30,
+        )
+        assert batch.cost[k] == pytest.approx(one.cost, rel=_cost_tolerance(pbk, ref))
+        assert batch.duration_s[k] == pytest.approx(one.duration_s, rel=1e-7 if free else 0)
 
 
 @PROFILE
@@ -315,3 +383,113 @@ def test_aero_rule_fixed_duration_matches_mpmath(
     assert sol.drag_kg_s == pytest.approx(kd, rel=1e-14, abs=1e-300)
     ref = solve_mp(pb["x0"], pb["xf"], pb["m"], kd, pb["ci"], pb["g"], pb["tf"], dps=60)
     assert sol.cost == pytest.approx(float(ref.cost), rel=_cost_tolerance({**pb, "kd": kd}, ref))
+
+
+@settings(PROFILE, max_examples=60)
+@given(
+    pb=problems(q=st.just(0.0), windy=True),
+    cd=st.floats(0.05, 1.5),
+    length=log_uniform(0.05, 20.0),
+    rho=st.floats(0.3, 1.3),
+    vfac=st.one_of(st.none(), st.floats(1.01, 4.0)),
+)
+def test_aero_rule_free_time_is_a_minimum_of_its_own_cost(
+    pb: dict, cd: float, length: float, rho: float, vfac: float | None
+) -> None:
+    # rule (b): kd(tf) = coef·dist/tf, so J_b(tf) = J*(tf; kd(tf)); the free-time answer must
+    # be a local minimum of J_b (no limit) or the shortest duration meeting the limit
+    dist = math.dist(pb["x0"][:3], pb["xf"][:3])
+    coef = 0.5 * cd * rho * math.pi * length**2 / 4
+    v_bc = max(np.linalg.norm(pb["x0"][3:]), np.linalg.norm(pb["xf"][3:]), 0.5)
+    vlim = None if vfac is None else vfac * float(v_bc)
+    start, goal = states(pb["x0"], pb["xf"])
+    veh = vehicle(pb["m"], 0.0, pb["ci"], pb["g"], wind=pb["w"], aero=(cd, length, rho))
+    sol = solve(start, goal, veh, max_speed_m_s=vlim, method="exact")
+    event(f"aero free time: {sol.status}")
+    if pb["ci"] == 0.0 and not any(pb["g"]) and not any(pb["w"]) and vfac is None:
+        # no time pressure at all: J_b(tf) → 0 as tf → ∞, no finite optimum
+        assert sol.status == "infeasible", (sol.duration_s, sol.cost)
+    if sol.status == "infeasible":
+        assert sol.trajectory is None
+        assert sol.message
+        return
+    tf = sol.duration_s
+    assert sol.drag_kg_s == pytest.approx(coef * dist / tf, rel=1e-13, abs=1e-300)
+
+    def jb(t: float):
+        args = (pb["x0"], pb["xf"], pb["m"], coef * dist / t, pb["ci"], pb["g"], t)
+        return cost_mp(*args, wind=pb["w"], dps=40)
+
+    j0 = jb(tf)
+    assert sol.cost == pytest.approx(float(j0), rel=1e-10)
+    if sol.status == "ok":
+        for f in (1 - 1e-4, 1 + 1e-4):
+            assert jb(tf * f) >= j0 * (1 - 1e-15)
+    else:  # limit_binding: at the limit, and a slightly shorter flight breaks it
+        assert vlim is not None
+        assert sol.trajectory.max_speed()[0] == pytest.approx(vlim, rel=1e-8)
+        shorter = solve(start, goal, veh, duration_s=tf * (1 - 1e-6), method="exact")
+        assert shorter.trajectory.max_speed()[0] > vlim
+    t = np.linspace(0.0, tf, 2001)
+    if vlim is not None:
+        assert np.linalg.norm(sample(sol, t).velocity, axis=1).max() <= vlim * (1 + 1e-9)
+
+
+@PROFILE
+@given(
+    pb=problems(q=st.one_of(q_any, st.sampled_from([1e4, 5e4, 2e5])), windy=True),
+    method=st.sampled_from(["auto", "exact", "long_haul"]),
+)
+def test_reported_peaks_bound_dense_samples(pb: dict, method: str) -> None:
+    # Theorem 4's peak (and the thrust peak) can't be below any sampled value, and must be
+    # attained at the reported time. Only a lower bound is asserted against the samples: a
+    # narrow boundary-layer peak (width tf/Q) can fall between samples. Q up to 2e5: free-time
+    # and limit-stretched plans reach such Q (edgeQ_700's optimum has Q = 8e4).
+    q = pb["kd"] * pb["tf"] / pb["m"]
+    if method == "long_haul" and q < 3.0:
+        method = "exact"
+    sol = _solve(pb, duration_s=pb["tf"], method=method)
+    event(f"peaks: {sol.method}")
+    t = np.linspace(0.0, pb["tf"], 2001)
+    s = sample(sol, t)
+    at_speed = np.linalg.norm(s.velocity, axis=1)
+    at_thrust = np.linalg.norm(s.thrust, axis=1)
+    for name, (peak, when), vals in (
+        ("velocity", sol.trajectory.max_speed(), at_speed),
+        ("thrust", sol.trajectory.max_thrust(), at_thrust),
+    ):
+        assert peak >= vals.max() * (1 - 1e-12), (name, peak, when, vals.max(), t[vals.argmax()])
+        assert 0.0 <= when <= pb["tf"]
+        there = float(np.linalg.norm(getattr(sample(sol, [when]), name)[0]))
+        assert peak == pytest.approx(there, rel=1e-12), name
+
+
+def _tilt_deg(thrust: np.ndarray, g: tuple) -> np.ndarray:
+    up = -np.asarray(g, float) / np.linalg.norm(g)
+    along = thrust @ up
+    across = np.linalg.norm(thrust - np.outer(along, up), axis=1)
+    return np.degrees(np.arctan2(across, along))
+
+
+@PROFILE
+@given(pb=problems(windy=True), lim=st.one_of(st.none(), st.floats(5.0, 85.0)))
+def test_tilt_peak_and_limit_against_dense_samples(pb: dict, lim: float | None) -> None:
+    # the thrust's angle from "up" (-g): the reported peak bounds every sample, and a tilt
+    # limit (free time) holds at dense samples whenever the answer is not infeasible
+    if not any(pb["g"]):
+        return  # tilt needs gravity to define "up" (the solver rejects it)
+    if lim is None:
+        sol = _solve(pb, duration_s=pb["tf"], method="exact")
+    else:
+        sol = _solve(pb, max_tilt_deg=lim)
+        event(f"tilt limit: {sol.status}")
+        if sol.status == "infeasible":
+            assert sol.trajectory is None
+            assert sol.message
+            return
+    t = np.linspace(0.0, sol.duration_s, 4001)
+    tilt = _tilt_deg(sample(sol, t).thrust, pb["g"])
+    peak, when = sol.trajectory.max_tilt()
+    assert peak >= tilt.max() - 1e-9, (peak, when, tilt.max(), t[tilt.argmax()])
+    if lim is not None:
+        assert tilt.max() <= lim + 1e-9

@@ -374,3 +374,219 @@ def test_zero_gravity_zero_time_weight_with_wind_has_finite_optimum() -> None:
     assert sol.cost == pytest.approx(j_opt, rel=1e-11)
     batch = solver.solve_many(np.array([x0]), np.array([xf]), vehicle(m, kd, ci, g, wind=w))
     assert batch.duration_s[0] == pytest.approx(sol.duration_s, rel=1e-8)
+
+
+@pytest.mark.parametrize("wind", [(0.0, 0.0, 0.0), (5.0, -2.0, 1.0)])
+@pytest.mark.parametrize("q", [4.0, 8.0, 30.0])
+def test_long_haul_reported_defect_is_the_actual_miss(wind: tuple, q: float) -> None:
+    # the long-haul plan misses the boundary states by e^{-Q}-small amounts; what it reports
+    # must be what the sampled trajectory actually misses by (max over both ends), and its
+    # cost must agree with the independent mpmath J to the same relative order
+    x0 = [0.0, 0.0, 10.0, 3.0, 0.0, 0.0]
+    xf = [300.0, 80.0, 40.0, 0.0, 4.0, 0.0]
+    m, ci, g, tf = 2.0, 10.0, (0.0, 0.0, -9.81), 40.0
+    kd = q * m / tf
+    start, goal = states(x0, xf)
+    sol = solve(start, goal, vehicle(m, kd, ci, g, wind=wind), duration_s=tf, method="long_haul")
+    assert sol.method == "long_haul"
+    s = sample(sol, [0.0, tf])
+    miss = max(
+        float(np.linalg.norm(s.position[0] - np.asarray(x0[:3]))),
+        float(np.linalg.norm(s.position[1] - np.asarray(xf[:3]))),
+    )
+    # float64 rounding of ~300 m coordinates: ~1e-13 m
+    assert miss == pytest.approx(sol.boundary_defect_m, rel=1e-6, abs=1e-12)
+    assert miss > 0.0
+    dist = math.dist(x0[:3], xf[:3])
+    assert sol.boundary_defect_m <= 10 * math.exp(-q) * (dist + tf * 5.0)
+    jmp = float(cost_mp(x0, xf, m, kd, ci, g, tf, wind=wind, dps=40))
+    # the approximation's cost error is O(e^{-Q}) relative
+    assert abs(sol.cost - jmp) <= 10 * math.exp(-q) * jmp + 1e-12 * jmp
+
+
+@pytest.mark.parametrize("q", [5.0, 30.0, 300.0])
+def test_long_haul_peaks_agree_with_dense_sampling(q: float) -> None:
+    x0 = [0.0, 0.0, 10.0, 3.0, 0.0, 0.0]
+    xf = [300.0, 80.0, 40.0, 0.0, 4.0, 0.0]
+    m, ci, g, tf = 2.0, 10.0, (0.0, 0.0, -9.81), 40.0
+    start, goal = states(x0, xf)
+    sol = solve(start, goal, vehicle(m, q * m / tf, ci, g), duration_s=tf, method="long_haul")
+    t = np.linspace(0.0, tf, 400001)
+    ss = sample(sol, t)
+    speed = np.linalg.norm(ss.velocity, axis=1)
+    thrust = np.linalg.norm(ss.thrust, axis=1)
+    vmax, _ = sol.trajectory.max_speed()
+    tmax, _ = sol.trajectory.max_thrust()
+    assert speed.max() * (1 - 1e-12) <= vmax <= speed.max() * (1 + 1e-7)
+    assert thrust.max() * (1 - 1e-12) <= tmax <= thrust.max() * (1 + 1e-7)
+
+
+def test_free_time_finds_the_global_minimum_when_there_are_two() -> None:
+    # J*(tf) is not always unimodal: here (found by Hypothesis) it has a global minimum at
+    # tf = 0.12930 s (J = 1.09439) and a shallow local one at 0.55219 s (J = 5.50242), with a
+    # local maximum near 0.50 s in between. Both values checked with the mpmath closed form
+    # and the direct-transcription QP (Richardson N = 400/800: 1.0943937131680).
+    x0 = [0.0, 0.0, 1.402, 0.0, 0.0, 7.246]
+    xf = [0.0, 0.0, 1.999, 0.0, 0.0, 2.364]
+    m, kd, ci, g = 10**-0.75, 0.3651741272548377, 3.0, (0.0, 0.0, -9.81)
+    grid = np.linspace(0.05, 1.5, 291)
+    j_grid = np.array([float(cost_mp(x0, xf, m, kd, ci, g, t, dps=30)) for t in grid])
+    start, goal = states(x0, xf)
+    sol = solve(start, goal, vehicle(m, kd, ci, g), method="exact")
+    assert sol.status == "ok"
+    assert sol.cost <= j_grid.min() * (1 + 1e-12), (sol.duration_s, sol.cost)
+    assert sol.duration_s == pytest.approx(0.12930022721231604, rel=1e-6)
+    batch = solver.solve_many(np.array([x0]), np.array([xf]), vehicle(m, kd, ci, g))
+    assert batch.cost[0] <= j_grid.min() * (1 + 1e-12), (batch.duration_s[0], batch.cost[0])
+
+
+@pytest.mark.parametrize("wind", [(0.0, 0.0, 0.0), (0.0, 0.0, -0.973)])
+def test_peak_speed_of_extreme_q_long_haul_plan(wind: tuple) -> None:
+    # Found by Hypothesis: rest-to-rest 134 m climb, m = 1 kg, kd = 356 kg/s, C_I = 0, speed
+    # limit 1 m/s. The plan is long-haul at Q ≈ 5e4 (cruise at ~0.96-1 m/s reached within
+    # ~0.01 s), yet max_speed() must report the true peak and the limit must hold at dense
+    # samples. (Q = 3.5e4 was fine; Q ≥ ~4.8e4 returned (0.0, 0.0), wind or not.)
+    x0 = [0.0] * 6
+    xf = [0.0, 0.0, 133.951, 0.0, 0.0, 0.0]
+    start, goal = states(x0, xf)
+    veh = vehicle(1.0, 356.0, 0.0, (0.0, 0.0, -9.81), wind=wind)
+    for kw in ({"duration_s": 140.0}, {"max_speed_m_s": 1.0}):
+        sol = solve(start, goal, veh, **kw)
+        assert sol.status != "infeasible", sol.message
+        t = np.linspace(0.0, sol.duration_s, 400001)
+        speed = np.linalg.norm(sample(sol, t).velocity, axis=1)
+        vmax, tv = sol.trajectory.max_speed()
+        assert vmax >= speed.max() * (1 - 1e-12), (sol.method, vmax, tv, speed.max())
+        if "max_speed_m_s" in kw:
+            assert speed.max() <= 1.0 * (1 + 1e-9), (sol.method, sol.duration_s)
+
+
+def test_free_time_small_flight_without_time_weight_has_an_optimum() -> None:
+    # Found by Hypothesis: a 7 mm hop, kd = 0, C_I = 0, gravity on. J(tf) → ∞ at both ends
+    # (energy ∝ 1/tf³ at 0, hover cost ½ m²g² tf at ∞), so a finite optimum exists: the
+    # mpmath closed form has J = 5.4638 at tf ≈ 0.0192 s on a log grid.
+    x0 = [0.0, 0.0, -0.007, 0.0, 0.0, 0.302]
+    xf = [0.001, 0.001, 0.0, 0.0, 0.0, 0.482]
+    m, kd, ci, g = 1.0, 0.0, 0.0, (0.0, 0.0, -9.81)
+    start, goal = states(x0, xf)
+    sol = solve(start, goal, vehicle(m, kd, ci, g))
+    assert sol.status == "ok", sol.message
+    grid = np.geomspace(1e-4, 10.0, 301)
+    j_grid = np.array([float(cost_mp(x0, xf, m, kd, ci, g, t, dps=30)) for t in grid])
+    assert sol.cost <= j_grid.min() * (1 + 1e-12)
+    assert sol.cost == pytest.approx(
+        float(cost_mp(x0, xf, m, kd, ci, g, sol.duration_s)), rel=1e-11
+    )
+
+
+TILTED_G = (0.0, 5.87331084309411, -6.254984087912343)
+
+
+def test_free_time_global_minimum_drag_free_tilted_gravity() -> None:
+    # Found by Hypothesis: kd = 0, C_I = 0, a tilted gravity vector. J*(tf) has local minima at
+    # tf ≈ 1.029 s (J = 350.395) and ≈ 3.398 s (J = 356.842) on an mpmath grid; the free-time
+    # answer must be the global one.
+    x0 = [-13.373, 0.0, 0.0, 0.0, 6.423, -13.373]
+    xf = [-13.373, 0.0, -8.975, 0.0, 6.423, -8.975]
+    start, goal = states(x0, xf)
+    veh = vehicle(1.0, 0.0, 0.0, TILTED_G)
+    grid = np.geomspace(0.2, 20.0, 401)
+    j_grid = np.array([float(cost_mp(x0, xf, 1.0, 0.0, 0.0, TILTED_G, t, dps=30)) for t in grid])
+    sol = solve(start, goal, veh)
+    assert sol.status == "ok", sol.message
+    assert sol.cost <= j_grid.min() * (1 + 1e-12), (sol.duration_s, sol.cost)
+    batch = solver.solve_many(np.array([x0]), np.array([xf]), veh)
+    assert batch.cost[0] <= j_grid.min() * (1 + 1e-12), (batch.duration_s[0], batch.cost[0])
+
+
+def test_free_time_solve_finds_the_optimum_that_solve_many_finds() -> None:
+    # Found by Hypothesis: kd = 0, C_I = 0, tilted gravity, a 10.5 m flight. J*(tf) has one
+    # minimum (tf ≈ 0.962 s, J ≈ 224.53 on an mpmath grid; solve_many returns it), but solve
+    # answered "infeasible: no finite optimal duration found (dJ/dtf does not change sign)".
+    x0 = [-13.372, 0.0, 0.0, 0.0, 5.082, -13.372]
+    xf = [-13.372, 0.0, -10.545, 0.0, 5.082, -10.545]
+    start, goal = states(x0, xf)
+    veh = vehicle(1.0, 0.0, 0.0, TILTED_G)
+    sol = solve(start, goal, veh)
+    assert sol.status == "ok", sol.message
+    batch = solver.solve_many(np.array([x0]), np.array([xf]), veh)
+    assert sol.duration_s == pytest.approx(batch.duration_s[0], rel=1e-7)
+    assert sol.cost == pytest.approx(batch.cost[0], rel=1e-12)
+    j_opt = float(cost_mp(x0, xf, 1.0, 0.0, 0.0, TILTED_G, sol.duration_s, dps=30))
+    for f in (1 - 1e-4, 1 + 1e-4):
+        assert float(cost_mp(x0, xf, 1.0, 0.0, 0.0, TILTED_G, sol.duration_s * f, dps=30)) >= j_opt
+
+
+def test_aero_rule_without_time_pressure_has_no_optimum() -> None:
+    # g = 0, C_I = 0, no wind, the paper's drag rule: J_b(tf) = ∫½|u|² only, which falls to 0
+    # as tf → ∞, so there is no finite optimum; with a fixed kd the solver says so
+    # ("infeasible"), with the rule it returned "ok" at tf = 6.6e36 s.
+    start, goal = states([0.0] * 6, [10.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    fixed = solve(start, goal, vehicle(1.0, 0.1, 0.0, (0.0, 0.0, 0.0)))
+    assert fixed.status == "infeasible"
+    rule = solve(start, goal, vehicle(1.0, 0.0, 0.0, (0.0, 0.0, 0.0), aero=(0.3, 0.35, 1.225)))
+    assert rule.status == "infeasible", (rule.duration_s, rule.cost)
+    assert rule.trajectory is None
+
+
+def test_max_tilt_beyond_90_degrees_is_not_at_an_end() -> None:
+    # kd = 0, so the thrust is m(a - g) of the classic cubic (written out independently):
+    # a 1.635 m rest-to-rest sideways move while accelerating downward at 2 g, in 1 s.
+    # T(t) runs from (9.81, 0, -9.81) to (-9.81, 0, -9.81) through (0, 0, -9.81): tilt 135°
+    # at both ends, 180° (pointing straight down) at t = 0.5 s. The end-point argument
+    # (convex cone) only holds for angles below 90°.
+    x0 = [0.0] * 6
+    xf = [1.635, 0.0, -9.81, 0.0, 0.0, -19.62]
+    g = np.array([0.0, 0.0, -9.81])
+    start, goal = states(x0, xf)
+    sol = solve(start, goal, vehicle(1.0, 0.0, 10.0, tuple(g)), duration_s=1.0)
+    t = np.linspace(0.0, 1.0, 10001)
+    _, _, a = cubic_min_energy(x0, xf, 1.0, t)
+    thrust = a - g
+    along = -thrust @ (g / 9.81)
+    across = np.linalg.norm(thrust - np.outer(along, -g / 9.81), axis=1)
+    tilt = np.degrees(np.arctan2(across, along))
+    assert tilt.max() == pytest.approx(180.0, abs=1e-9)
+    peak, when = sol.trajectory.max_tilt()
+    assert peak == pytest.approx(tilt.max(), abs=1e-6), (peak, when)
+
+
+def _thrust_feasible_grid(start, goal, veh, limit: float, lo: float, hi: float) -> list:
+    out = []
+    for t in np.geomspace(lo, hi, 400):
+        s = solve(start, goal, veh, duration_s=float(t), method="exact")
+        if s.trajectory.max_thrust()[0] <= limit:
+            out.append((float(t), s.cost))
+    return out
+
+
+def test_thrust_limit_infeasible_although_a_window_of_durations_is_feasible() -> None:
+    # Found by Hypothesis: the limit (0.75 × the free optimum's peak, 5.276 N) is below the
+    # hover thrust m|g| = 6.32 N, so long flights can't meet it, but short, partly ballistic
+    # ones can: fixed-duration solves in tf ∈ [0.082, 0.106] s peak below the limit
+    # (cheapest J = 0.7513 at 0.0822 s). The solver answered "infeasible: no duration up to
+    # 1.5e11 s respects the limits".
+    start, goal = states([0.0, 0.0, -0.005, 0.002, 0.0, 0.0], [0.0, 0.0, 0.004, 0.0, 0.013, 0.183])
+    veh = vehicle(1.0, 0.0, 0.0, (0.0, 2.0, 6.0))
+    limit = 5.276045668664458
+    feasible = _thrust_feasible_grid(start, goal, veh, limit, 1e-3, 10.0)
+    assert feasible  # the independent scan: such durations exist
+    sol = solve(start, goal, veh, max_thrust_n=limit)
+    assert sol.status != "infeasible", sol.message
+    assert sol.trajectory.max_thrust()[0] <= limit * (1 + 1e-9)
+    assert sol.cost <= min(j for _, j in feasible) * (1 + 1e-9)
+
+
+def test_thrust_limit_answer_is_the_cheapest_feasible_duration() -> None:
+    # Found by Hypothesis: with kd = 50 kg/s and an updraft, the feasible durations under
+    # max_thrust_n = 24.94 N (0.75 × the free optimum's peak) are not one interval: a window
+    # *shorter* than the free optimum (0.0108 s) is feasible too, from 0.0082 s, with
+    # J = 2.014 at 0.0086 s; the solver stretched to 0.0326 s, J = 2.433.
+    start, goal = states([0.0, 0.0, -0.001, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, 0.225])
+    veh = vehicle(1.0, 50.0, 0.0, (0.0, 0.0, -9.81), wind=(0.0, 0.0, 0.404))
+    free = solve(start, goal, veh)
+    limit = 0.75 * free.trajectory.max_thrust()[0]
+    feasible = _thrust_feasible_grid(start, goal, veh, limit, 1e-4, 1.0)
+    sol = solve(start, goal, veh, max_thrust_n=limit)
+    assert sol.status == "limit_binding"
+    assert sol.cost <= min(j for _, j in feasible) * (1 + 1e-9), (sol.duration_s, sol.cost)
