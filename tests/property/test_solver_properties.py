@@ -465,7 +465,9 @@ def test_reported_peaks_bound_dense_samples(pb: dict, method: str) -> None:
 
 
 def _tilt_deg(thrust: np.ndarray, g: tuple) -> np.ndarray:
-    up = -np.asarray(g, float) / np.linalg.norm(g)
+    ga = np.asarray(g, float)
+    ga = ga / np.abs(ga).max()  # scale first: |g| of a subnormal gravity underflows to 0
+    up = -ga / np.linalg.norm(ga)
     along = thrust @ up
     across = np.linalg.norm(thrust - np.outer(along, up), axis=1)
     return np.degrees(np.arctan2(across, along))

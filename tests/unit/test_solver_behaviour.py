@@ -130,7 +130,7 @@ def test_thrust_limit_binding() -> None:
 def test_thrust_limit_below_hover_is_infeasible() -> None:
     sol = solve(START, GOAL, VEH, max_thrust_n=1.388 * 9.81 * 0.5)
     assert sol.status == "infeasible"
-    assert "no duration up to" in sol.message
+    assert "no duration from" in sol.message
 
 
 def test_no_gravity_no_time_weight_free_time_infeasible() -> None:

@@ -205,26 +205,87 @@ def _free_time_v(
         # Floating-point warnings from rows that fail to bracket are not lost: those rows
         # come back with converged = False.
         with np.errstate(all="ignore"):
-            tf[rows], ok[rows] = _root_chunk(x0[rows], xf[rows], m, kd, c)
+            tf[rows], ok[rows] = _free_time_chunk(x0[rows], xf[rows], m, kd, c)
     tf[~ok] = np.nan
     return tf, ok
 
 
-def _root_chunk(
+def _free_time_chunk(
     x0: FloatArray, xf: FloatArray, m: float, kd: float, c: float
 ) -> tuple[FloatArray, NDArrayBool]:
+    """Free-time optimum per row: Newton from the kd = 0 quartic's largest local minimum,
+    and also from its smaller one where J has two (see ``_solve._quartic_minima``); the
+    cheaper root wins."""
+    dp = xf[:, :3] - x0[:, :3]
+    a, b = x0[:, 3:], xf[:, 3:]
+    s0 = np.einsum("ij,ij->i", dp, dp)
+    s1 = np.einsum("ij,ij->i", dp, a + b)
+    s2 = np.einsum("ij,ij->i", a, a) + np.einsum("ij,ij->i", a, b) + np.einsum("ij,ij->i", b, b)
+    m2c = m * m / c
+    qa, qb, qd = 2.0 * m2c * s2, 12.0 * m2c * s1, 18.0 * m2c * s0
+    g = np.maximum(np.maximum(np.sqrt(np.sqrt(qd)), np.sqrt(qa)), 1e-6)
+    tf, ok = _root_chunk(x0, xf, m, kd, c, g)
+    two = np.flatnonzero(_two_minima(qa, qb, qd) & ok)
+    if two.shape[0]:
+        r1 = _small_quartic_root(qa[two], qb[two], qd[two])
+        t1, ok1 = _root_chunk(x0[two], xf[two], m, kd, c, r1)
+        kdv = np.full(two.shape[0], kd)
+        j_a = _exact_v(x0[two], xf[two], m, kdv, tf[two])[0] + c * tf[two]
+        j_b = _exact_v(x0[two], xf[two], m, kdv, t1)[0] + c * t1
+        better = ok1 & (j_b < j_a)
+        tf[two[better]] = t1[better]
+    return tf, ok
+
+
+def _two_minima(a: FloatArray, b: FloatArray, d: FloatArray) -> NDArrayBool:
+    """Rows where t^4 - a t^2 + b t - d has three positive roots (J has two minima)."""
+    p = -0.5 * a
+    q = 0.25 * b
+    disc = -(4.0 * p**3 + 27.0 * q * q)
+    cand = (b > 0.0) & (a > 0.0) & (disc > 0.0)
+    out = np.zeros(a.shape, dtype=bool)
+    if not cand.any():
+        return out
+    pc, qc, ac, bc, dc = p[cand], q[cand], a[cand], b[cand], d[cand]
+    r = 2.0 * np.sqrt(-pc / 3.0)
+    phi = np.arccos(np.clip((3.0 * qc / (2.0 * pc)) * np.sqrt(-3.0 / pc), -1.0, 1.0))
+    t_max = r * np.cos(phi / 3.0 - 2.0 * np.pi / 3.0)  # middle critical point
+    t_min = r * np.cos(phi / 3.0)  # largest critical point
+    f_max = (t_max**2 - ac) * t_max**2 + bc * t_max - dc
+    f_min = (t_min**2 - ac) * t_min**2 + bc * t_min - dc
+    out[np.flatnonzero(cand)] = (t_max > 0.0) & (f_max > 0.0) & (f_min < 0.0)
+    return out
+
+
+def _small_quartic_root(a: FloatArray, b: FloatArray, d: FloatArray) -> FloatArray:
+    """The smallest positive root of t^4 - a t^2 + b t - d where there are three (bisection
+    below the local maximum of the quartic)."""
+    p, q = -0.5 * a, 0.25 * b
+    r = 2.0 * np.sqrt(-p / 3.0)
+    phi = np.arccos(np.clip((3.0 * q / (2.0 * p)) * np.sqrt(-3.0 / p), -1.0, 1.0))
+    hi = r * np.cos(phi / 3.0 - 2.0 * np.pi / 3.0)
+    lo = np.zeros_like(hi)
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        f = (mid**2 - a) * mid**2 + b * mid - d
+        pos = f > 0.0
+        hi = np.where(pos, mid, hi)
+        lo = np.where(pos, lo, mid)
+    out: FloatArray = 0.5 * (lo + hi)
+    return out
+
+
+def _root_chunk(
+    x0: FloatArray, xf: FloatArray, m: float, kd: float, c: float, g: FloatArray
+) -> tuple[FloatArray, NDArrayBool]:
+    """A root of dJ/dtf = 0 per row, from the guesses ``g``: bracket by doubling/halving,
+    then safeguarded Newton."""
     n = x0.shape[0]
     kdv = np.full(n, kd)
 
     def h(t: FloatArray, rows: Any = slice(None)) -> FloatArray:
         return _exact_v(x0[rows], xf[rows], m, kdv[rows], t)[1] + c
 
-    # Guess: kd = 0 quartic's leading balance; then bracket by doubling/halving.
-    dp = xf[:, :3] - x0[:, :3]
-    a, b = x0[:, 3:], xf[:, 3:]
-    s0 = np.einsum("ij,ij->i", dp, dp)
-    s2 = np.einsum("ij,ij->i", a, a) + np.einsum("ij,ij->i", a, b) + np.einsum("ij,ij->i", b, b)
-    g = np.maximum(np.maximum((18 * m * m * s0 / c) ** 0.25, np.sqrt(2 * m * m * s2 / c)), 1e-6)
     lo = g.copy()
     hi = g.copy()
     hg = h(g)

@@ -270,6 +270,16 @@ class _ExactBuilder:
     ) -> None:
         self.ax, self.p0, self.v0, self.m, self.kd, self.tf, self.g = ax, p0, v0, m, kd, tf, g
 
+    def thrust_ends(self) -> tuple[Vec3, Vec3]:
+        """T(0) and T(tf) straight from the multipliers: u(0) = mu2(0)/m, u(tf) = lam2/m."""
+        ax, m, g = self.ax, self.m, self.g
+        a = ax.f1q * self.tf
+        e = math.exp(-ax.q)
+        l1, l2 = ax.lam1, ax.lam2
+        t0 = tuple((a * l1[i] + e * l2[i]) / m - m * g[i] for i in range(3))
+        t1 = tuple(l2[i] / m - m * g[i] for i in range(3))
+        return (t0[0], t0[1], t0[2]), (t1[0], t1[1], t1[2])
+
     def __call__(self) -> FloatArray:
         ax, m, kd, tf = self.ax, self.m, self.kd, self.tf
         alpha, q = ax.alpha, ax.q
@@ -491,19 +501,15 @@ class _Case:
         return self.dist == 0.0 and self.v0 == (0.0, 0.0, 0.0) and self.vf == (0.0, 0.0, 0.0)
 
     # -- free time --------------------------------------------------------------------------
-    def drag_free_guess(self) -> float:
-        """Root of the kd = 0 optimality quartic c T^4 - 2m^2 S2 T^2 + 12 m^2 S1 T - 18 m^2 S0."""
+    def drag_free_seeds(self) -> list[float]:
+        """Local minima of J at kd = 0: roots of c T^4 - 2m^2 S2 T^2 + 12 m^2 S1 T - 18 m^2 S0
+        where dJ/dT turns from - to + (one or two; see :func:`_quartic_minima`)."""
         m2 = self.m * self.m
         c = self.hover_rate(self.geff(self.veh.drag_kg_s))
-        s0 = s1 = s2 = 0.0
-        for i in range(3):
-            d, a, b = self.dp[i], self.v0[i], self.vf[i]
-            s0 += d * d
-            s1 += d * (a + b)
-            s2 += a * a + a * b + b * b
+        s0, s1, s2 = _moment_sums(self.p0, self.v0, self.pf, self.vf)
         if c <= 0.0:  # no gravity, no time weight: any positive start will do
-            return max(math.sqrt(s0) / max(math.sqrt(s2), 1.0), 1.0)
-        return _quartic_root(2.0 * m2 * s2 / c, 12.0 * m2 * s1 / c, 18.0 * m2 * s0 / c)
+            return [max(math.sqrt(s0) / max(math.sqrt(s2), 1.0), 1.0)]
+        return _quartic_minima(2.0 * m2 * s2 / c, 12.0 * m2 * s1 / c, 18.0 * m2 * s0 / c)
 
     def free_time_exact_fixed_kd(self) -> tuple[float | None, int, str]:
         """Root of dJ/dtf = H_u(tf) + hover_rate = 0 (kd fixed); (tf, evaluations, why-not)."""
@@ -518,12 +524,12 @@ class _Case:
                     "(every longer flight is cheaper); give duration_s"
                 ),
             )
-        guess = self.drag_free_guess()
+        seeds = self.drag_free_seeds()
         if kd > 0.0:
             t3 = self.theorem3(kd)
             if t3 is not None and t3 * kd / self.m > LONG_HAUL_MIN_Q:
-                guess = max(guess, t3)
-        tf, n = _exact_root(self.p0, self.v0, self.pf, self.vf, self.m, kd, c, guess)
+                seeds.append(t3)
+        tf, n = _best_exact_root(self.p0, self.v0, self.pf, self.vf, self.m, kd, c, seeds)
         if tf is None:
             return None, n, "no finite optimal duration found (dJ/dtf does not change sign)"
         return tf, n, ""
@@ -550,30 +556,76 @@ class _Case:
         return x, n
 
 
-def _quartic_root(a: float, b: float, d: float) -> float:
-    """Largest positive root of t^4 - a t^2 + b t - d (a, d >= 0), to ~1e-7 relative.
+def _moment_sums(p0: Vec3, v0: Vec3, pf: Vec3, vf: Vec3) -> tuple[float, float, float]:
+    """S0 = |dp|^2, S1 = dp.(v0 + vf), S2 = |v0|^2 + v0.vf + |vf|^2 (the kd = 0 cost terms)."""
+    s0 = s1 = s2 = 0.0
+    for i in range(3):
+        d, a, b = pf[i] - p0[i], v0[i], vf[i]
+        s0 += d * d
+        s1 += d * (a + b)
+        s2 += a * a + a * b + b * b
+    return s0, s1, s2
 
-    Newton from an upper bound: beyond sqrt(a/6) the quartic is convex, so the iterates
-    decrease monotonically to the root. Only a starting guess for the drag case needs it.
-    """
-    t = math.sqrt(a) + math.sqrt(math.sqrt(d)) + abs(b) ** (1.0 / 3.0) + 1e-9
-    for _ in range(60):
+
+def _quartic_bracketed(a: float, b: float, d: float, lo: float, hi: float) -> float:
+    """Root of f = t^4 - a t^2 + b t - d in [lo, hi] with f(lo) <= 0 <= f(hi): Newton steps
+    kept inside the bracket (bisection otherwise), to ~1e-10 relative."""
+    t = hi
+    for _ in range(100):
         t2 = t * t
         f = (t2 - a) * t2 + b * t - d
+        if f > 0.0:
+            hi = t
+        else:
+            lo = t
         df = (4.0 * t2 - 2.0 * a) * t + b
-        if df <= 0.0:
-            break
-        step = f / df
-        t -= step
-        if step <= 1e-7 * t:
-            break
-    return float(t)
+        t_new = t - f / df if df != 0.0 else 0.5 * (lo + hi)
+        if not lo < t_new < hi:
+            t_new = 0.5 * (lo + hi)
+        if abs(t_new - t) <= 1e-10 * t_new or hi - lo <= 1e-12 * hi:
+            return t_new
+        t = t_new
+    return t
 
 
-def _exact_root(
-    p0: Vec3, v0: Vec3, pf: Vec3, vf: Vec3, m: float, kd: float, c: float, guess: float
+def _quartic_minima(a: float, b: float, d: float) -> list[float]:
+    """Positive t where f = t^4 - a t^2 + b t - d (a, d >= 0) turns from - to +.
+
+    These are the local minima of J(T) = m^2 (6 S0/T^3 - 6 S1/T^2 + 2 S2/T) + c T, whose
+    derivative is c f(T) / T^4. By Descartes' rule f has one positive root, or three when
+    b > 0: then J has two local minima (r1 and r3) with a maximum between, which happens
+    (e.g. a fast start towards the goal: coast a little, or brake and go slower).
+    """
+    # Fujiwara's bound on the roots' magnitude: f(hi) > 0 beyond the largest root.
+    hi = 2.0 * max(math.sqrt(a), abs(b) ** (1.0 / 3.0), math.sqrt(math.sqrt(d / 2.0))) + 1e-300
+    r3 = _quartic_bracketed(a, b, d, 0.0, hi)
+    if b <= 0.0 or a <= 0.0:
+        return [r3]
+    # Critical points of f: 4t^3 - 2a t + b = 0, i.e. t^3 + p t + q = 0, p = -a/2, q = b/4.
+    p, q = -0.5 * a, 0.25 * b
+    disc = -(4.0 * p**3 + 27.0 * q * q)
+    if disc <= 0.0:
+        return [r3]
+    r = 2.0 * math.sqrt(-p / 3.0)
+    phi = math.acos(max(-1.0, min(1.0, (3.0 * q / (2.0 * p)) * math.sqrt(-3.0 / p))))
+    crit = sorted(r * math.cos(phi / 3.0 - 2.0 * math.pi * k / 3.0) for k in range(3))
+    t_max, t_min = crit[1], crit[2]  # f's local maximum, then its local minimum
+    if t_max <= 0.0:
+        return [r3]
+
+    def f(t: float) -> float:
+        return (t * t - a) * t * t + b * t - d
+
+    if f(t_max) > 0.0 and f(t_min) < 0.0:
+        return [_quartic_bracketed(a, b, d, 0.0, t_max), r3]
+    return [r3]
+
+
+def _best_exact_root(
+    p0: Vec3, v0: Vec3, pf: Vec3, vf: Vec3, m: float, kd: float, c: float, seeds: list[float]
 ) -> tuple[float | None, int]:
-    """The free-time optimum at fixed kd: root of dJ/dtf = H_u(tf) + c; (tf, evaluations)."""
+    """The free-time optimum at fixed kd: the cheapest root of dJ/dtf = H_u(tf) + c among
+    Newton runs from ``seeds`` (J*(tf) can have two local minima); (tf, evaluations)."""
     n = 0
 
     def hd(tf: float) -> tuple[float, float]:
@@ -582,7 +634,16 @@ def _exact_root(
         h, dh = exact_hamiltonian_dt(p0, v0, pf, vf, m, kd, tf)
         return h + c, dh
 
-    return _newton_root(hd, guess), n
+    roots: list[float] = []
+    for seed in seeds:
+        tf = _newton_root(hd, seed)
+        if tf is not None and all(abs(tf - r) > 1e-9 * tf for r in roots):
+            roots.append(tf)
+    if len(roots) <= 1:
+        return (roots[0] if roots else None), n
+    # J = J_u(tf) + c tf + terms that do not depend on tf (at fixed kd)
+    best = min(roots, key=lambda t: exact_axes(p0, v0, pf, vf, m, kd, t).j_u + c * t)
+    return best, n
 
 
 def _newton_root(hd: Any, guess: float) -> float | None:
@@ -783,15 +844,10 @@ def _fast_free(
     c = 0.5 * m * m * (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) + vehicle.time_weight
     if c <= 0.0 or (p0 == pf and v0 == (0.0, 0.0, 0.0) and vf == (0.0, 0.0, 0.0)):
         return None
-    # Drag-free optimality quartic for the starting guess (see _Case.drag_free_guess).
-    s0 = s1 = s2 = 0.0
-    for i in range(3):
-        d, a, b = pf[i] - p0[i], v0[i], vf[i]
-        s0 += d * d
-        s1 += d * (a + b)
-        s2 += a * a + a * b + b * b
+    # Drag-free optimality quartic for the starting guesses (see _Case.drag_free_seeds).
+    s0, s1, s2 = _moment_sums(p0, v0, pf, vf)
     m2c = m * m / c
-    guess = _quartic_root(2.0 * m2c * s2, 12.0 * m2c * s1, 18.0 * m2c * s0)
+    seeds = _quartic_minima(2.0 * m2c * s2, 12.0 * m2c * s1, 18.0 * m2c * s0)
     if kd > 0.0 and method == "auto":
         # Theorem 3's duration: a long flight may qualify for the long-haul approximation.
         alpha = kd / m
@@ -802,7 +858,7 @@ def _fast_free(
         t3 = 2.0 / alpha + kd * math.sqrt(b2 / (2.0 * c))
         if t3 * alpha > LONG_HAUL_MIN_Q:
             return None
-    tf, n = _exact_root(p0, v0, pf, vf, m, kd, c, guess)
+    tf, n = _best_exact_root(p0, v0, pf, vf, m, kd, c, seeds)
     if tf is None:
         return None
     sol = _fast_exact(start, goal, vehicle, tf, m, kd, method, t_start)
@@ -863,7 +919,11 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
         tf = tf_opt
 
     def plan(t: float) -> tuple[Trajectory, float, float, float, float]:
-        if method == "exact":
+        # A limit search may leave the range where the approximation applies: under "auto"
+        # the exact solution takes over there (the trajectory says which was used).
+        if method == "exact" or (
+            problem.method == "auto" and case.kd(t) * t < LONG_HAUL_MIN_Q * case.m
+        ):
             tr, c, kd = case.exact_trajectory(t, problem)
             return tr, c, kd, 0.0, 0.0
         return case.long_haul_trajectory(t, problem)
@@ -893,45 +953,32 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
                     tf,
                     method,
                 )
-            lo, hi = tf, tf
-            while True:
-                hi *= 2.0
-                if hi > tf * _MAX_STRETCH:
-                    return _infeasible(
-                        problem,
-                        f"no duration up to {hi!r} s respects the limits "
-                        f"({_limit_text(traj, problem)})",
-                        t_start,
-                        tf,
-                        method,
-                    )
-                e_hi = excess(plan(hi)[0])
-                iterations += 1
-                if e_hi <= 0.0:
-                    break
-                lo = hi
-
-            def g(t: float) -> float:
-                nonlocal iterations
-                iterations += 1
-                return excess(plan(t)[0])
-
-            # Bisect to the boundary, keeping the feasible side.
-            tf_b = brentq(g, lo, hi, xtol=_TF_RTOL * lo, rtol=4 * np.finfo(float).eps)
+            found = _cheapest_feasible(
+                tf, plan, excess, downward=tmax is not None or tilt is not None
+            )
+            iterations += found[1]
+            if found[0] is None:
+                return _infeasible(
+                    problem,
+                    f"no duration from {tf / _MAX_SHRINK!r} to {tf * _MAX_STRETCH!r} s "
+                    f"respects the limits (at the optimum: {_limit_text(traj, problem)})",
+                    t_start,
+                    tf,
+                    method,
+                )
+            tf_b = found[0]
             traj, cost, kd, dm, dms = plan(tf_b)
-            if excess(traj) > 1e-12:
-                tf_b = tf_b * (1.0 + 4.0 * _TF_RTOL)
-                traj, cost, kd, dm, dms = plan(tf_b)
-            tf = tf_b
             status = "limit_binding"
-            message = f"the optimal duration breaks the limit; stretched to {tf!r} s"
+            how = "stretched" if tf_b > tf else "shortened"
+            message = f"the optimal duration {tf!r} s breaks the limit; {how} to {tf_b!r} s"
+            tf = tf_b
     return Solution(
         status,
         problem,
         traj,
         tf,
         cost,
-        method,
+        "long_haul" if traj.method == "long_haul" else "exact",
         kd,
         kd * tf / case.m,
         dm,
@@ -940,6 +987,73 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
         solve_time_s=time.perf_counter() - t_start,
         iterations=iterations,
     )
+
+
+#: Grid ratio of the feasibility scan around the unconstrained optimum, and how far down it
+#: looks (only for thrust and tilt limits: a shorter flight is never slower at the peak
+#: in practice, but a short, partly ballistic one can need less thrust).
+_SCAN_RATIO = 2.0**0.125
+_MAX_SHRINK = 2.0**20
+
+
+def _cheapest_feasible(
+    tf_opt: float, plan: Any, excess: Any, *, downward: bool
+) -> tuple[float | None, int]:
+    """The cheapest duration whose plan respects the limits, near the infeasible optimum.
+
+    Scans durations tf_opt * r^k outward (up, and down if ``downward``); in each direction
+    the first feasible grid point gives the boundary (Brent's method on the limit excess,
+    kept on the feasible side) and, if J keeps falling inside the feasible run, its interior
+    minimum (bounded Brent on J). With a speed limit alone this is Remark 3's shortest
+    feasible duration; the feasible set of a thrust limit can be a window below tf_opt.
+    """
+    n = 0
+
+    def ex(t: float) -> float:
+        nonlocal n
+        n += 1
+        try:
+            return float(excess(plan(t)[0]))
+        except InvalidInputError:  # a forced long-haul plan where it does not apply
+            return math.inf
+
+    def cost(t: float) -> float:
+        nonlocal n
+        n += 1
+        return float(plan(t)[1])
+
+    cands: list[float] = []
+    for step, limit in ((_SCAN_RATIO, _MAX_STRETCH), (1.0 / _SCAN_RATIO, 1.0 / _MAX_SHRINK)):
+        if step < 1.0 and not downward:
+            continue
+        prev, t = tf_opt, tf_opt * step
+        while (t <= tf_opt * limit) if step > 1.0 else (t >= tf_opt * limit):
+            if ex(t) <= 0.0:
+                lo, hi = (prev, t) if prev < t else (t, prev)
+                b = brentq(ex, lo, hi, xtol=_TF_RTOL * lo, rtol=4 * np.finfo(float).eps)
+                if ex(b) > 0.0:  # keep the feasible side of the boundary
+                    b = b * (1.0 + 4.0 * _TF_RTOL) if step > 1.0 else b * (1.0 - 4.0 * _TF_RTOL)
+                if ex(b) <= 0.0:
+                    cands.append(b)
+                # Inside the feasible run: does J keep falling away from the optimum?
+                j_prev, t_prev = cost(t), t
+                t_next = t * step
+                while ex(t_next) <= 0.0 and cost(t_next) < j_prev:
+                    j_prev, t_prev = cost(t_next), t_next
+                    t_next *= step
+                if t_prev != t:
+                    lo2, hi2 = sorted((t_prev / step, t_prev * step))
+                    res = minimize_scalar(cost, bounds=(lo2, hi2), method="bounded",
+                                          options={"xatol": 1e-10 * t_prev})  # fmt: skip
+                    for c in (float(res.x), t_prev):
+                        if ex(c) <= 0.0:
+                            cands.append(c)
+                            break
+                break
+            prev, t = t, t * step
+    if not cands:
+        return None, n
+    return min(cands, key=cost), n
 
 
 def _limit_text(tr: Trajectory, problem: Problem) -> str:
@@ -1022,7 +1136,20 @@ def _free_time(
         problem.goal,
         Vehicle(veh.mass_kg, 0.0, veh.time_weight, veh.gravity_m_s2, veh.wind_m_s),
     )
-    guess = guess_case.drag_free_guess()
+    if veh.time_weight == 0.0 and not any(veh.gravity_m_s2):
+        # kd ~ 1/tf: with no gravity and no time weight every longer flight is cheaper
+        # (wind's extra force kd w fades with kd too).
+        return (
+            "exact",
+            None,
+            0,
+            (
+                "no finite optimal duration: time_weight and gravity are both zero "
+                "(every longer flight is cheaper); give duration_s"
+            ),
+        )
+    seeds = guess_case.drag_free_seeds()
+    guess = seeds[-1]
     use_lh = want == "long_haul" or (want == "auto" and cv >= LONG_HAUL_MIN_Q)
     if use_lh:
         kd_g = veh.aero.drag_kg_s(case.dist, guess)
@@ -1038,5 +1165,13 @@ def _free_time(
         tf, n = case.minimize_cost(case.long_haul_cost, guess)
         if want == "long_haul" or _long_haul_ok(case, problem, tf):
             return "long_haul", tf, n, ""
-    tf, n = case.minimize_cost(case.exact_cost, guess)
-    return "exact", tf, n, ""
+    best: tuple[float, float] | None = None
+    n = 0
+    for seed in seeds:  # J(tf) may have two local minima (see _quartic_minima)
+        tf, k = case.minimize_cost(case.exact_cost, seed)
+        n += k
+        j = case.exact_cost(tf)
+        if best is None or j < best[1]:
+            best = (tf, j)
+    assert best is not None
+    return "exact", best[0], n, ""

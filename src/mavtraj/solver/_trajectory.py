@@ -217,7 +217,9 @@ class Trajectory:
         b = self._basis_matrix(grid)
         x = b @ c
         fx = np.einsum("ij,ij->i", x, b @ dc)
-        cand = [0.0, tf]
+        # The grid's own maximum is always a candidate: on a plateau (a cruise at huge Q)
+        # d|X|^2/dt is zero to rounding and shows no clean sign change to bracket.
+        cand = [0.0, tf, float(grid[int(np.argmax(np.einsum("ij,ij->i", x, x)))])]
         idx = np.nonzero((fx[:-1] > 0.0) & (fx[1:] <= 0.0))[0]
         for i in idx:
             lo, hi = float(grid[i]), float(grid[i + 1])
@@ -262,28 +264,66 @@ class Trajectory:
         return self._peak(_V, self._quartic_candidates())
 
     def max_thrust(self) -> tuple[float, float]:
-        """Peak thrust magnitude [N] on [0, duration] and when [s]."""
-        return self._peak(_T)
+        """Peak thrust magnitude [N] on [0, duration] and when [s].
+
+        Exact and long-haul thrust are affine in y = exp(-alpha (tf - t)) (in t at kd = 0):
+        |T|^2 is convex along the segment, so the peak is at an end point.
+        """
+        t0, t1 = self._thrust_ends()
+        m0, m1 = math.hypot(*t0), math.hypot(*t1)
+        return (m0, 0.0) if m0 >= m1 else (m1, self.duration_s)
+
+    def _thrust_ends(self) -> tuple[FloatArray, FloatArray]:
+        """Thrust at t = 0 and t = duration (cheap where the builder knows them)."""
+        ends_fn = getattr(self._coef_builder, "thrust_ends", None)
+        if ends_fn is not None and self._coef is None:
+            a, b = ends_fn()
+            return np.asarray(a), np.asarray(b)
+        ends = self._eval(np.array([0.0, self.duration_s]), self.coefficients)[:, _T]
+        return ends[0], ends[1]
 
     def max_tilt(self) -> tuple[float, float]:
         """Peak angle [deg] between the thrust and "up" (-gravity), and when [s].
 
         Exact and long-haul thrust are both affine in y = exp(-alpha (tf - t)) (in t at
-        kd = 0), so T(t) runs along a straight segment; the set of vectors within an angle
-        below 90 deg of an axis is a convex cone, so the largest tilt is at an end point.
+        kd = 0), so T runs along a straight segment A + s D, s in [0, 1]. Along a line the
+        angle to a fixed axis has at most one stationary point, where
+        (D.u)|P|^2 = (P.u)(P.D), which is linear in s; the peak is at an end or there.
         """
         g = np.asarray(self.vehicle.gravity_m_s2)
-        ng = float(np.linalg.norm(g))
-        if ng == 0.0:
+        gmax = float(np.abs(g).max())
+        if gmax == 0.0:
             raise InvalidInputError("tilt needs gravity to define 'up': gravity_m_s2 is zero")
-        up = -g / ng
-        ends = np.array([0.0, self.duration_s])
-        thrust = self._eval(ends, self.coefficients)[:, _T]
-        along = thrust @ up
-        across = np.linalg.norm(thrust - np.outer(along, up), axis=1)
-        deg = np.degrees(np.arctan2(across, along))
-        k = int(np.argmax(deg))
-        return float(deg[k]), float(ends[k])
+        g = g / gmax  # scaled first, so that a tiny (even subnormal) gravity still has a norm
+        up = -g / float(np.linalg.norm(g))
+        tf = self.duration_s
+        a_vec, b_vec = self._thrust_ends()
+        d_vec = b_vec - a_vec
+        au, du = float(a_vec @ up), float(d_vec @ up)
+        ad, aa, dd = float(a_vec @ d_vec), float(a_vec @ a_vec), float(d_vec @ d_vec)
+        cands = [(0.0, a_vec), (tf, b_vec)]
+        den = du * ad - au * dd
+        if den != 0.0:
+            s_star = (au * ad - du * aa) / den
+            if 0.0 < s_star < 1.0:
+                cands.append((self._time_at_thrust_fraction(s_star), a_vec + s_star * d_vec))
+        best_deg, best_t = -1.0, 0.0
+        for t, vec in cands:
+            along = float(vec @ up)
+            across = float(np.linalg.norm(vec - along * up))
+            deg = math.degrees(math.atan2(across, along))
+            if deg > best_deg:
+                best_deg, best_t = deg, t
+        return best_deg, best_t
+
+    def _time_at_thrust_fraction(self, s: float) -> float:
+        """The time at which T(t) = T(0) + s (T(tf) - T(0)): T is affine in y (in t at kd = 0)."""
+        a, tf = self._alpha, self.duration_s
+        if a * tf < 1e-12:
+            return s * tf
+        y0 = math.exp(-a * tf)
+        y = y0 + s * (1.0 - y0)
+        return min(max(tf + math.log(y) / a, 0.0), tf)
 
     def max_acceleration(self) -> tuple[float, float]:
         """Peak |dv/dt| [m/s^2] on [0, duration] and when [s]."""
