@@ -203,11 +203,17 @@ def test_samples_match_mpmath_at_extreme_q(pb: dict) -> None:
     ts = [0.13 * pb["tf"], 0.5 * pb["tf"], 0.91 * pb["tf"]]
     s = sample(sol, ts)
     tol_p, tol_v = _scales(pb, pb["tf"])
-    for k, t in enumerate(ts):
-        r = ref.sample_float(t)
+    # thrust scale: the flight's (ends, where it peaks for these plans, and the samples),
+    # not the sample's own: mid-flight T can pass near 0 while it is 5e7 N at the ends
+    ends = [ref.sample_float(t)["T"] for t in (0.0, pb["tf"])]
+    refs = [ref.sample_float(t) for t in ts]
+    tscale = max(
+        float(np.max(np.abs(np.r_[ends[0], ends[1], *[r["T"] for r in refs]]))),
+        pb["m"] * float(np.max(np.abs(pb["g"]))),
+    )
+    for k, r in enumerate(refs):
         assert np.max(np.abs(s.position[k] - r["p"])) <= tol_p
         assert np.max(np.abs(s.velocity[k] - r["v"])) <= tol_v
-        tscale = max(float(np.max(np.abs(r["T"]))), pb["m"] * float(np.max(np.abs(pb["g"]))))
         assert np.max(np.abs(s.thrust[k] - r["T"])) <= 1e-9 * tscale + 1e-9 * pb["m"] * tol_v
 
 

@@ -590,3 +590,22 @@ def test_thrust_limit_answer_is_the_cheapest_feasible_duration() -> None:
     sol = solve(start, goal, veh, max_thrust_n=limit)
     assert sol.status == "limit_binding"
     assert sol.cost <= min(j for _, j in feasible) * (1 + 1e-9), (sol.duration_s, sol.cost)
+
+
+def test_thrust_limit_picks_the_near_window_not_a_far_one() -> None:
+    # Found by Hypothesis, a realistic case: 1 kg, no drag, C_I = 1, a 3.47 m sideways move
+    # ending at 6.93 m/s. Free optimum tf = 0.9099 s, J = 71.868, peak thrust 13.945 N.
+    # Under max_thrust_n = 12.2022 N (0.875 × that peak) the feasible durations form two
+    # windows, [0.995, 1.023] s and [2.798, ∞) s (fixed-duration scan; the plan at 0.9954 s
+    # peaks at 12.102 N by dense sampling, J = 73.004 by mpmath). The solver returned the far
+    # window, tf = 2.7913 s, J = 156.31: more than twice the cost.
+    start, goal = states([0.0, 3.469, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, -6.928, 0.0])
+    veh = vehicle(1.0, 0.0, 1.0, 9.81)
+    limit = 12.202162846192472
+    feasible = _thrust_feasible_grid(start, goal, veh, limit, 0.1, 10.0)
+    best_t, best_j = min(feasible, key=lambda f: f[1])
+    assert best_t < 1.1
+    sol = solve(start, goal, veh, max_thrust_n=limit)
+    assert sol.status == "limit_binding"
+    assert sol.trajectory.max_thrust()[0] <= limit * (1 + 1e-9)
+    assert sol.cost <= best_j * (1 + 1e-9), (sol.duration_s, sol.cost, best_t, best_j)
