@@ -499,3 +499,37 @@ def test_tilt_peak_and_limit_against_dense_samples(pb: dict, lim: float | None) 
     assert peak >= tilt.max() - 1e-9, (peak, when, tilt.max(), t[tilt.argmax()])
     if lim is not None:
         assert tilt.max() <= lim + 1e-9
+
+
+@PROFILE
+@given(
+    pb=problems(windy=True),
+    vfac=st.floats(1.05, 3.0),
+    tfac=st.floats(0.6, 1.5),
+    tilt=st.one_of(st.none(), st.floats(20.0, 85.0)),
+)
+def test_combined_limits_respected_at_dense_samples(
+    pb: dict, vfac: float, tfac: float, tilt: float | None
+) -> None:
+    # speed and thrust limits (and optionally tilt) together: every limit holds at dense
+    # samples whenever the answer is not infeasible
+    if not any(pb["g"]) and tilt is not None:
+        tilt = None  # tilt needs gravity to define "up"
+    free = _solve(pb)
+    if free.status == "infeasible":
+        return
+    v_bc = max(np.linalg.norm(pb["x0"][3:]), np.linalg.norm(pb["xf"][3:]), 0.1)
+    vlim = vfac * float(v_bc)
+    tlim = tfac * free.trajectory.max_thrust()[0]
+    sol = _solve(pb, max_speed_m_s=vlim, max_thrust_n=tlim, max_tilt_deg=tilt)
+    event(f"combined: {sol.status}")
+    if sol.status == "infeasible":
+        assert sol.trajectory is None
+        assert sol.message
+        return
+    t = np.linspace(0.0, sol.duration_s, 4001)
+    s = sample(sol, t)
+    assert np.linalg.norm(s.velocity, axis=1).max() <= vlim * (1 + 1e-9)
+    assert np.linalg.norm(s.thrust, axis=1).max() <= tlim * (1 + 1e-9)
+    if tilt is not None:
+        assert _tilt_deg(s.thrust, pb["g"]).max() <= tilt + 1e-9
