@@ -609,3 +609,19 @@ def test_thrust_limit_picks_the_near_window_not_a_far_one() -> None:
     assert sol.status == "limit_binding"
     assert sol.trajectory.max_thrust()[0] <= limit * (1 + 1e-9)
     assert sol.cost <= best_j * (1 + 1e-9), (sol.duration_s, sol.cost, best_t, best_j)
+
+
+def test_free_time_short_takeoff_with_usual_time_weight_has_an_optimum() -> None:
+    # Found by Hypothesis with drone-like inputs: from rest to 8 mm away at 0.71 m/s, C_I = 13.
+    # mpmath grid minimum J = 12.521 near tf = 0.028 s; solve_many finds tf = 0.02803 s.
+    x0 = [0.0] * 6
+    xf = [0.008, 0.0, 0.0, 0.711, 0.0, 0.054]
+    start, goal = states(x0, xf)
+    veh = vehicle(1.0, 0.0, 13.0, 9.81)
+    sol = solve(start, goal, veh)
+    assert sol.status == "ok", sol.message
+    grid = np.geomspace(1e-3, 10.0, 400)
+    j_grid = np.array(
+        [float(cost_mp(x0, xf, 1.0, 0.0, 13.0, (0, 0, -9.81), t, dps=30)) for t in grid]
+    )
+    assert sol.cost <= j_grid.min() * (1 + 1e-12)
