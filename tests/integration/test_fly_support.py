@@ -11,7 +11,7 @@ from mavtraj.link.base import AutopilotKind
 from mavtraj.link.mavlink_link import MavlinkLink
 from mavtraj.solver import Vehicle
 
-SPEEDUP = 3.0  # mock sim time runs this much faster; the stream follows the autopilot clock
+SPEEDUP = 2.0  # mock sim time runs this much faster; the stream follows the autopilot clock
 # (at K x, wall jitter counts K times in the sim-time intervals the p99 bound is about)
 
 # The paper's Case 1 small rotorcraft (DJI Phantom 4 Pro), NED gravity.

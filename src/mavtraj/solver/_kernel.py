@@ -118,7 +118,7 @@ class ExactAxes:
         self.hamiltonian_u = hamiltonian_u  # dJ_u/dtf at fixed kd [N^2]
 
 
-def exact_axes(
+def exact_axes_py(
     p0: tuple[float, float, float],
     v0: tuple[float, float, float],
     pf: tuple[float, float, float],
@@ -192,7 +192,7 @@ def exact_hamiltonian(
     )
 
 
-def exact_hamiltonian_dt(
+def exact_hamiltonian_dt_py(
     p0: tuple[float, float, float],
     v0: tuple[float, float, float],
     pf: tuple[float, float, float],
@@ -230,3 +230,35 @@ def exact_hamiltonian_dt(
         h -= 0.5 * l2 * l2 / m2 + vf[i] * (l1 - alpha * l2)
         dh -= l2 * dl2 / m2 + vf[i] * (dl1 - alpha * dl2)
     return h, dh
+
+
+# The optional C twin (src/mavtraj/solver/_ckernel.c, built at install time where a compiler
+# is available): same formulas and operation order, bit-identical results, ~10x less
+# interpreter overhead on the single-solve hot path. The pure-Python kernel above is the
+# reference and the fallback.
+try:
+    from mavtraj.solver import _ckernel  # type: ignore[attr-defined]
+except ImportError:  # pragma: no cover - exercised where the extension is not built
+    _ckernel = None
+
+KERNEL = "python" if _ckernel is None else "c"
+
+if _ckernel is not None:
+    _c_axes = _ckernel.exact_axes
+
+    def exact_axes(
+        p0: tuple[float, float, float],
+        v0: tuple[float, float, float],
+        pf: tuple[float, float, float],
+        vf: tuple[float, float, float],
+        mass_kg: float,
+        drag_kg_s: float,
+        tf: float,
+    ) -> ExactAxes:
+        """:func:`exact_axes_py`, computed by the C kernel."""
+        return ExactAxes(*_c_axes(p0, v0, pf, vf, mass_kg, drag_kg_s, tf))
+
+    exact_hamiltonian_dt = _ckernel.exact_hamiltonian_dt
+else:
+    exact_axes = exact_axes_py
+    exact_hamiltonian_dt = exact_hamiltonian_dt_py

@@ -12,6 +12,7 @@ import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
 from mavtraj.errors import InvalidInputError
+from mavtraj.solver import _kernel
 from mavtraj.solver._kernel import ExactAxes, exact_axes, exact_hamiltonian_dt
 from mavtraj.solver._trajectory import FloatArray, Trajectory
 from mavtraj.solver._types import AeroDrag, BoundaryState, Vec3, Vehicle, finite_float
@@ -847,7 +848,7 @@ def _fast_free(
     # Drag-free optimality quartic for the starting guesses (see _Case.drag_free_seeds).
     s0, s1, s2 = _moment_sums(p0, v0, pf, vf)
     m2c = m * m / c
-    seeds = _quartic_minima(2.0 * m2c * s2, 12.0 * m2c * s1, 18.0 * m2c * s0)
+    qa, qb, qd = 2.0 * m2c * s2, 12.0 * m2c * s1, 18.0 * m2c * s0
     if kd > 0.0 and method == "auto":
         # Theorem 3's duration: a long flight may qualify for the long-haul approximation.
         alpha = kd / m
@@ -858,7 +859,10 @@ def _fast_free(
         t3 = 2.0 / alpha + kd * math.sqrt(b2 / (2.0 * c))
         if t3 * alpha > LONG_HAUL_MIN_Q:
             return None
-    tf, n = _best_exact_root(p0, v0, pf, vf, m, kd, c, seeds)
+    if _kernel._ckernel is not None:
+        tf, n = _kernel._ckernel.free_time(p0, v0, pf, vf, m, kd, c, qa, qb, qd)
+    else:
+        tf, n = _best_exact_root(p0, v0, pf, vf, m, kd, c, _quartic_minima(qa, qb, qd))
     if tf is None:
         return None
     sol = _fast_exact(start, goal, vehicle, tf, m, kd, method, t_start)
