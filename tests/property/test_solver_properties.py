@@ -300,6 +300,12 @@ def test_free_time_is_local_minimum(pb: dict) -> None:
         return
     if _no_time_pressure(pb) and _check_no_optimum(sol):
         return
+    c = np.asarray(pb["g"]) * pb["m"] + pb["kd"] * np.asarray(pb["w"])
+    if pb["ci"] < 1e-12 and not np.any(c):
+        # only a vanishing C_I pushes time: the optimum is at tf ~ C_I^(-1/4), possibly
+        # 1e77 s; "infeasible" is as good an answer as a plan (but no exception)
+        assert sol.status in ("ok", "infeasible")
+        return
     assert sol.status == "ok", sol.message
     tf = sol.duration_s
     args = (pb["x0"], pb["xf"], pb["m"], pb["kd"], pb["ci"], pb["g"])

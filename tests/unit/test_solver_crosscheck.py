@@ -625,3 +625,16 @@ def test_free_time_short_takeoff_with_usual_time_weight_has_an_optimum() -> None
         [float(cost_mp(x0, xf, 1.0, 0.0, 13.0, (0, 0, -9.81), t, dps=30)) for t in grid]
     )
     assert sol.cost <= j_grid.min() * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("ci", [1e-200, 1e-300, 2.2250738585072014e-308])
+def test_tiny_time_weight_without_gravity_does_not_raise(ci: float) -> None:
+    # Found by Hypothesis after the 5388bd7 fixes: C_I tiny but positive, g = 0, kd = 0.
+    # The optimum is at tf ~ C_I^(-1/4) (1e50-1e77 s): a plan or an "infeasible" status are
+    # both fine answers, an OverflowError from the drag-free quartic seeds is not.
+    start, goal = states([0.0] * 6, [0.0, 0.0, 0.001, 0.0, 0.0, 0.001])
+    sol = solve(start, goal, vehicle(1.0, 0.0, ci, (0.0, 0.0, 0.0)))
+    assert sol.status in ("ok", "infeasible")
+    assert (sol.trajectory is None) == (sol.status == "infeasible")
+    if sol.status == "infeasible":
+        assert sol.message
