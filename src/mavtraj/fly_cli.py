@@ -147,7 +147,13 @@ def _emit(args: argparse.Namespace, result: FlightResult) -> None:
         print(f"mavtraj fly: {result.message or result.summary['status']}", file=sys.stderr)
 
 
+# The setpoint thread must get the GIL promptly when other threads (telemetry, an in-process
+# mock) are busy: CPython's default switch interval is 5 ms, a quarter of a 50 Hz period.
+GIL_SWITCH_INTERVAL_S = 0.001
+
+
 def run_fly(args: argparse.Namespace, link: AutopilotLink | None = None) -> int:
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     opts = options_from_args(args)
     kind = AutopilotKind(args.autopilot)
     link = link if link is not None else make_link(args, kind)
@@ -233,6 +239,7 @@ def add_parser(subparsers: Any) -> None:
 
 
 def run_demo(args: argparse.Namespace) -> int:
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     try:
         sitl_mocks: Any = importlib.import_module("sitl_mocks")  # the mocks ship with mavtraj
     except ImportError as exc:

@@ -7,6 +7,7 @@ manual-clock mock while waiting, so tests stay deterministic.
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -154,3 +155,15 @@ def mav_client() -> Iterator[Callable[..., MavClient]]:
     yield make
     for client in clients:
         client.close()
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _prompt_gil_handoff() -> Iterator[None]:
+    """As ``mavtraj fly`` does: hand the GIL over within 1 ms, so the setpoint thread is not
+    held up 5 ms by the in-process mock's simulation thread."""
+    from mavtraj.fly_cli import GIL_SWITCH_INTERVAL_S
+
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+    yield
+    sys.setswitchinterval(old)

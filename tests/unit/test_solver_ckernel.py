@@ -62,7 +62,7 @@ def test_free_time_same_with_and_without_the_c_kernel(monkeypatch: pytest.Monkey
     for p0, v0, pf, vf, m, kd, _ in cases:
         veh = Vehicle(m, kd, 3.0, (0.0, 0.0, 9.81))
         with_c.append(solve(BoundaryState(p0, v0), BoundaryState(pf, vf), veh, method="exact"))
-    monkeypatch.setattr(_kernel, "_ckernel", None)
+    monkeypatch.setattr(_kernel, "free_time_c", None)
     monkeypatch.setattr(solve_mod, "exact_axes", exact_axes_py)
     monkeypatch.setattr(solve_mod, "exact_hamiltonian_dt", exact_hamiltonian_dt_py)
     for (p0, v0, pf, vf, m, kd, _), a in zip(cases, with_c, strict=True):

@@ -135,6 +135,10 @@ static int quartic_minima(double a, double b, double d, double seeds[2]) {
     double mx = m1 > m2 ? m1 : m2;
     mx = mx > m3 ? mx : m3;
     double hi = 2.0 * mx + 1e-300;
+    if (!(hi * hi < 1e150)) { /* as in _solve._quartic_minima */
+        seeds[0] = isfinite(hi) ? hi : 1e75;
+        return 1;
+    }
     double r3 = quartic_bracketed(a, b, d, 0.0, hi);
     seeds[0] = r3;
     if (b <= 0.0 || a <= 0.0) return 1;

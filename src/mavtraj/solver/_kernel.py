@@ -15,6 +15,7 @@ The optimal force is ``u(t) = mu2(t) / m`` with ``mu(t) = Phi(tf - t)^T lam``,
 from __future__ import annotations
 
 import math
+from typing import Any
 
 __all__ = [
     "C11",
@@ -242,6 +243,8 @@ except ImportError:  # pragma: no cover - exercised where the extension is not b
     _ckernel = None
 
 KERNEL = "python" if _ckernel is None else "c"
+#: The C kernel's whole free-time search (seeds, Newton, cheapest root), or None.
+free_time_c: Any = None if _ckernel is None else _ckernel.free_time
 
 if _ckernel is not None:
     _c_axes = _ckernel.exact_axes

@@ -599,12 +599,14 @@ def _quartic_minima(a: float, b: float, d: float) -> list[float]:
     """
     # Fujiwara's bound on the roots' magnitude: f(hi) > 0 beyond the largest root.
     hi = 2.0 * max(math.sqrt(a), abs(b) ** (1.0 / 3.0), math.sqrt(math.sqrt(d / 2.0))) + 1e-300
+    if not hi**2 < 1e150:  # f would overflow (a vanishing C_I and g): any large seed will do
+        return [hi if math.isfinite(hi) else 1e75]
     r3 = _quartic_bracketed(a, b, d, 0.0, hi)
     if b <= 0.0 or a <= 0.0:
         return [r3]
     # Critical points of f: 4t^3 - 2a t + b = 0, i.e. t^3 + p t + q = 0, p = -a/2, q = b/4.
     p, q = -0.5 * a, 0.25 * b
-    disc = -(4.0 * p**3 + 27.0 * q * q)
+    disc = -(4.0 * p * p * p + 27.0 * q * q)
     if disc <= 0.0:
         return [r3]
     r = 2.0 * math.sqrt(-p / 3.0)
@@ -859,8 +861,8 @@ def _fast_free(
         t3 = 2.0 / alpha + kd * math.sqrt(b2 / (2.0 * c))
         if t3 * alpha > LONG_HAUL_MIN_Q:
             return None
-    if _kernel._ckernel is not None:
-        tf, n = _kernel._ckernel.free_time(p0, v0, pf, vf, m, kd, c, qa, qb, qd)
+    if _kernel.free_time_c is not None:
+        tf, n = _kernel.free_time_c(p0, v0, pf, vf, m, kd, c, qa, qb, qd)
     else:
         tf, n = _best_exact_root(p0, v0, pf, vf, m, kd, c, _quartic_minima(qa, qb, qd))
     if tf is None:
