@@ -71,3 +71,22 @@ def test_free_time_same_with_and_without_the_c_kernel(monkeypatch: pytest.Monkey
         assert b.status == a.status
         assert b.duration_s == pytest.approx(a.duration_s, rel=1e-12)
         assert b.cost == pytest.approx(a.cost, rel=1e-13)
+
+
+def test_fixed_duration_same_with_and_without_the_c_kernel(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    cases = _random_problems(500, 9)
+    vehicles = [Vehicle(m, kd, 2.0, (0.0, 0.5, 9.81), wind_m_s=(1.0, -2.0, 0.0))
+                for (_, _, _, _, m, kd, _) in cases]  # fmt: skip
+    with_c = [
+        solve(BoundaryState(p0, v0), BoundaryState(pf, vf), veh, tf, method="exact")
+        for (p0, v0, pf, vf, _, _, tf), veh in zip(cases, vehicles, strict=True)
+    ]
+    monkeypatch.setattr(_kernel, "exact_fixed_c", None)
+    monkeypatch.setattr(solve_mod, "exact_axes", exact_axes_py)
+    for (p0, v0, pf, vf, _, _, tf), veh, a in zip(cases, vehicles, with_c, strict=True):
+        b = solve(BoundaryState(p0, v0), BoundaryState(pf, vf), veh, tf, method="exact")
+        assert b.cost == a.cost  # same operations in the same order: bit for bit
+        assert b.trajectory is not None and a.trajectory is not None
+        assert b.trajectory.max_thrust() == a.trajectory.max_thrust()

@@ -236,6 +236,30 @@ static PyObject *py_exact_axes(PyObject *self, PyObject *const *args, Py_ssize_t
     return axes_tuple(&P, tf);
 }
 
+/* exact_fixed(p0, v0, pf, vf, m, kd, tf, g, time_weight) -> (alpha, q, f1q, lam1, lam2, j_u,
+ * h_u, cost): exact_axes plus the total cost J = J_u - m g.(m dv + kd dp)
+ * + (1/2 m^2 |g|^2 + C_I) tf, in the operation order of _solve._fast_exact. */
+static PyObject *py_exact_fixed(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 9) {
+        PyErr_SetString(PyExc_TypeError, "exact_fixed takes 9 arguments");
+        return NULL;
+    }
+    Problem P;
+    double g[3];
+    if (parse_problem(args, &P) || parse3(args[7], g)) return NULL;
+    double tf = PyFloat_AsDouble(args[6]), ci = PyFloat_AsDouble(args[8]);
+    if (PyErr_Occurred()) return NULL;
+    double alpha, q, f1, l1[3], l2[3], ju, hu;
+    axes(&P, tf, &alpha, &q, &f1, l1, l2, &ju, &hu);
+    double m = P.m, kd = P.kd;
+    double bnd = g[0] * (m * (P.vf[0] - P.v0[0]) + kd * (P.pf[0] - P.p0[0])) +
+                 g[1] * (m * (P.vf[1] - P.v0[1]) + kd * (P.pf[1] - P.p0[1])) +
+                 g[2] * (m * (P.vf[2] - P.v0[2]) + kd * (P.pf[2] - P.p0[2]));
+    double cost = ju - m * bnd + (0.5 * m * m * (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) + ci) * tf;
+    return Py_BuildValue("ddd(ddd)(ddd)ddd", alpha, q, f1, l1[0], l1[1], l1[2], l2[0], l2[1],
+                         l2[2], ju, hu, cost);
+}
+
 /* exact_hamiltonian_dt(p0, v0, pf, vf, m, kd, tf) -> (h_u, dh_u/dtf) */
 static PyObject *py_hamiltonian_dt(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 7) {
@@ -283,6 +307,8 @@ static PyObject *py_free_time(PyObject *self, PyObject *const *args, Py_ssize_t 
 static PyMethodDef methods[] = {
     {"exact_axes", (PyCFunction)(void (*)(void))py_exact_axes, METH_FASTCALL,
      "(alpha, q, f1q, lam1, lam2, j_u, h_u) at duration tf"},
+    {"exact_fixed", (PyCFunction)(void (*)(void))py_exact_fixed, METH_FASTCALL,
+     "exact_axes plus the total cost at duration tf"},
     {"exact_hamiltonian_dt", (PyCFunction)(void (*)(void))py_hamiltonian_dt, METH_FASTCALL,
      "(H_u, dH_u/dtf) at duration tf"},
     {"free_time", (PyCFunction)(void (*)(void))py_free_time, METH_FASTCALL,
@@ -290,8 +316,9 @@ static PyMethodDef methods[] = {
     {NULL, NULL, 0, NULL},
 };
 
-static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_ckernel",
-                                    "C twin of mavtraj.solver._kernel", -1, methods};
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "_ckernel", "C twin of mavtraj.solver._kernel", -1, methods,
+    NULL, NULL, NULL, NULL};
 
 PyMODINIT_FUNC PyInit__ckernel(void) {
     init_series();

@@ -245,6 +245,8 @@ except ImportError:  # pragma: no cover - exercised where the extension is not b
 KERNEL = "python" if _ckernel is None else "c"
 #: The C kernel's whole free-time search (seeds, Newton, cheapest root), or None.
 free_time_c: Any = None if _ckernel is None else _ckernel.free_time
+#: The C kernel's exact_axes plus the total cost at a fixed duration, or None.
+exact_fixed_c: Any = None if _ckernel is None else _ckernel.exact_fixed
 
 if _ckernel is not None:
     _c_axes = _ckernel.exact_axes

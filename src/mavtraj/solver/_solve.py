@@ -6,7 +6,7 @@ import json
 import math
 import time
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from scipy.optimize import brentq, minimize_scalar
@@ -204,6 +204,47 @@ class Solution:
         self.solve_time_s = solve_time_s
         self.iterations = iterations
         self.extra = {} if extra is None else extra
+
+    # Optional fields a fast solve leaves unset (slots raise AttributeError until set).
+    _DEFAULTS: ClassVar[dict[str, Any]] = {
+        "boundary_defect_m": 0.0,
+        "boundary_defect_m_s": 0.0,
+        "message": "",
+        "iterations": 0,
+        "_problem": None,
+    }
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            return Solution._DEFAULTS[name]
+        except KeyError:
+            if name == "extra":
+                return {}
+            raise AttributeError(name) from None
+
+    @classmethod
+    def _fast(
+        cls,
+        args: tuple[Any, ...],
+        trajectory: Trajectory,
+        duration_s: float,
+        cost: float,
+        drag_kg_s: float,
+        characteristic_q: float,
+        solve_time_s: float,
+    ) -> Solution:
+        """An exact "ok" solution with only the essential fields set (the hot path)."""
+        self = object.__new__(cls)
+        self.status = "ok"
+        self._args = args
+        self.trajectory = trajectory
+        self.duration_s = duration_s
+        self.cost = cost
+        self.method = "exact"
+        self.drag_kg_s = drag_kg_s
+        self.characteristic_q = characteristic_q
+        self.solve_time_s = solve_time_s
+        return self
 
     @property
     def problem(self) -> Problem:
@@ -803,8 +844,12 @@ def _fast_exact(
 ) -> Solution:
     p0, v0 = start.position_m, start.velocity_m_s
     pf, vf = goal.position_m, goal.velocity_m_s
-    ax = exact_axes(p0, v0, pf, vf, m, kd, tf)
     g = vehicle.gravity_m_s2 if kd == 0.0 else vehicle.effective_gravity(kd)
+    if _kernel.exact_fixed_c is not None:
+        r = _kernel.exact_fixed_c(p0, v0, pf, vf, m, kd, tf, g, vehicle.time_weight)
+        ax = ExactAxes(r[0], r[1], r[2], r[3], r[4], r[5], r[6])
+        return _fast_exact_solution(start, goal, vehicle, tf, kd, method, t_start, ax, r[7], g)
+    ax = exact_axes(p0, v0, pf, vf, m, kd, tf)
     cost = (
         ax.j_u
         - m
@@ -815,9 +860,24 @@ def _fast_exact(
         )
         + (0.5 * m * m * (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) + vehicle.time_weight) * tf
     )
+    return _fast_exact_solution(start, goal, vehicle, tf, kd, method, t_start, ax, cost, g)
+
+
+def _fast_exact_solution(
+    start: BoundaryState,
+    goal: BoundaryState,
+    vehicle: Vehicle,
+    tf: float,
+    kd: float,
+    method: Method,
+    t_start: float,
+    ax: ExactAxes,
+    cost: float,
+    g: Vec3,
+) -> Solution:
     traj = Trajectory(
         "exp" if ax.q >= 1.0 else "poly",
-        _ExactBuilder(ax, p0, v0, m, kd, tf, g),
+        _ExactBuilder(ax, start.position_m, start.velocity_m_s, vehicle.mass_kg, kd, tf, g),
         ax.alpha,
         tf,
         kd,
@@ -828,9 +888,7 @@ def _fast_exact(
         vehicle,
     )
     args = (start, goal, vehicle, tf, None, None, method, LONG_HAUL_TOL_M)
-    return Solution(
-        "ok", args, traj, tf, cost, "exact", kd, ax.q, solve_time_s=time.perf_counter() - t_start
-    )
+    return Solution._fast(args, traj, tf, cost, kd, ax.q, time.perf_counter() - t_start)
 
 
 def _fast_free(
