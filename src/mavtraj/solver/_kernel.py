@@ -15,6 +15,7 @@ The optimal force is ``u(t) = mu2(t) / m`` with ``mu(t) = Phi(tf - t)^T lam``,
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 __all__ = [
@@ -237,10 +238,14 @@ def exact_hamiltonian_dt_py(
 # is available): same formulas and operation order, bit-identical results, ~10x less
 # interpreter overhead on the single-solve hot path. The pure-Python kernel above is the
 # reference and the fallback.
-try:
-    from mavtraj.solver import _ckernel  # type: ignore[attr-defined]
-except ImportError:  # pragma: no cover - exercised where the extension is not built
+# MAVTRAJ_PURE_PYTHON=1 skips it (to compare, or to debug in Python).
+if os.environ.get("MAVTRAJ_PURE_PYTHON", "") not in ("", "0"):
     _ckernel = None
+else:
+    try:
+        from mavtraj.solver import _ckernel  # type: ignore[attr-defined]
+    except ImportError:  # pragma: no cover - exercised where the extension is not built
+        _ckernel = None
 
 KERNEL = "python" if _ckernel is None else "c"
 #: The C kernel's whole free-time search (seeds, Newton, cheapest root), or None.
