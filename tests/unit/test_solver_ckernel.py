@@ -14,8 +14,11 @@ from mavtraj.solver._kernel import KERNEL, exact_axes_py, exact_hamiltonian_dt_p
 
 def test_c_kernel_is_built_in_ci() -> None:
     # CI machines have a compiler: the fast kernel must be there (elsewhere it is optional).
-    if os.environ.get("CI"):
+    pure = os.environ.get("MAVTRAJ_PURE_PYTHON", "") not in ("", "0")
+    if os.environ.get("CI") and not pure:
         assert KERNEL == "c"
+    if pure:
+        assert KERNEL == "python"
     assert KERNEL in ("c", "python")
 
 
