@@ -40,14 +40,16 @@ def run(link, **opts) -> FlightResult:
         link.close()
 
 
-def assert_bounds(result: FlightResult, rate_hz: float = 50.0) -> None:
+def assert_bounds(
+    result: FlightResult, rate_hz: float = 50.0, p99_factor: float = P99_FACTOR
+) -> None:
     s = result.summary
     text = json.dumps(s)  # the whole summary in the failure message
     assert s["status"] == "ok", f"{result.message}: {text}"
     assert result.exit_code == 0
     assert s["final_position_error_m"] <= FINAL_POSITION_M, text
     assert s["rms_tracking_error_m"] <= RMS_TRACKING_M, text
-    assert s["setpoint_interval_s"]["p99"] <= P99_FACTOR / rate_hz, text
+    assert s["setpoint_interval_s"]["p99"] <= p99_factor / rate_hz, text
 
 
 def no_stream_threads() -> bool:
