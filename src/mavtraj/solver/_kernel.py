@@ -14,6 +14,7 @@ The optimal force is ``u(t) = mu2(t) / m`` with ``mu(t) = Phi(tf - t)^T lam``,
 
 from __future__ import annotations
 
+import importlib
 import math
 import os
 from typing import Any
@@ -239,13 +240,16 @@ def exact_hamiltonian_dt_py(
 # interpreter overhead on the single-solve hot path. The pure-Python kernel above is the
 # reference and the fallback.
 # MAVTRAJ_PURE_PYTHON=1 skips it (to compare, or to debug in Python).
-if os.environ.get("MAVTRAJ_PURE_PYTHON", "") not in ("", "0"):
-    _ckernel = None
-else:
+def _load_c_kernel() -> Any:
+    if os.environ.get("MAVTRAJ_PURE_PYTHON", "") not in ("", "0"):
+        return None
     try:
-        from mavtraj.solver import _ckernel  # type: ignore[attr-defined]
+        return importlib.import_module("mavtraj.solver._ckernel")
     except ImportError:  # pragma: no cover - exercised where the extension is not built
-        _ckernel = None
+        return None
+
+
+_ckernel: Any = _load_c_kernel()
 
 KERNEL = "python" if _ckernel is None else "c"
 #: The C kernel's whole free-time search (seeds, Newton, cheapest root), or None.

@@ -760,29 +760,9 @@ def solve(
     a :class:`Solution` with status ``"infeasible"`` and a message.
     """
     t_start = time.perf_counter()
-    # The fast path (fixed duration, no limits, exact): validate by comparisons only.
+    # The fast paths (no limits, exact, plain types): validate by comparisons only.
     if (
-        duration_s is not None
-        and max_speed_m_s is None
-        and max_thrust_n is None
-        and max_tilt_deg is None
-        and (method == "auto" or method == "exact")
-        and type(start) is BoundaryState
-        and type(goal) is BoundaryState
-        and type(vehicle) is Vehicle
-        and vehicle.aero is None
-        and type(duration_s) in (float, int)
-        and 0.0 < duration_s < math.inf
-        and long_haul_tol_m == LONG_HAUL_TOL_M
-    ):
-        tf = float(duration_s)
-        m = vehicle.mass_kg
-        kd = vehicle.drag_kg_s
-        if method == "exact" or kd * tf < LONG_HAUL_MIN_Q * m:
-            return _fast_exact(start, goal, vehicle, tf, m, kd, method, t_start)
-    elif (
-        duration_s is None
-        and max_speed_m_s is None
+        max_speed_m_s is None
         and max_thrust_n is None
         and max_tilt_deg is None
         and (method == "auto" or method == "exact")
@@ -792,9 +772,16 @@ def solve(
         and vehicle.aero is None
         and long_haul_tol_m == LONG_HAUL_TOL_M
     ):
-        fast = _fast_free(start, goal, vehicle, method, t_start)
-        if fast is not None:
-            return fast
+        if duration_s is None:
+            fast = _fast_free(start, goal, vehicle, method, t_start)
+            if fast is not None:
+                return fast
+        elif type(duration_s) in (float, int) and 0.0 < duration_s < math.inf:
+            tf = float(duration_s)
+            m = vehicle.mass_kg
+            kd = vehicle.drag_kg_s
+            if method == "exact" or kd * tf < LONG_HAUL_MIN_Q * m:
+                return _fast_exact(start, goal, vehicle, tf, m, kd, method, t_start)
     if not isinstance(start, BoundaryState):
         raise InvalidInputError(f"solve.start must be a BoundaryState, got {start!r}")
     if not isinstance(goal, BoundaryState):
