@@ -25,7 +25,6 @@ __all__ = [
     "G_SERIES_MAX_X",
     "ExactAxes",
     "exact_axes",
-    "exact_hamiltonian",
     "gram",
 ]
 
@@ -158,41 +157,6 @@ def exact_axes_py(
         vf[0] * (l1x - alpha * l2x) + vf[1] * (l1y - alpha * l2y) + vf[2] * (l1z - alpha * l2z)
     )
     return ExactAxes(alpha, q, f1q, (l1x, l1y, l1z), (l2x, l2y, l2z), j_u, h)
-
-
-def exact_hamiltonian(
-    p0: tuple[float, float, float],
-    v0: tuple[float, float, float],
-    pf: tuple[float, float, float],
-    vf: tuple[float, float, float],
-    mass_kg: float,
-    drag_kg_s: float,
-    tf: float,
-) -> float:
-    """H_u(tf) = dJ_u/dtf at fixed kd, without building :class:`ExactAxes` (root-finding)."""
-    alpha = drag_kg_s / mass_kg
-    f1q, g11, g12, g22, e = gram(alpha * tf)
-    a11 = tf * tf * tf * g11
-    a12 = tf * tf * g12
-    a22 = tf * g22
-    m2 = mass_kg * mass_kg
-    inv = m2 / (a11 * a22 - a12 * a12)
-    tf1 = tf * f1q
-    d1x = pf[0] - p0[0] - v0[0] * tf1
-    d1y = pf[1] - p0[1] - v0[1] * tf1
-    d1z = pf[2] - p0[2] - v0[2] * tf1
-    d2x = vf[0] - v0[0] * e
-    d2y = vf[1] - v0[1] * e
-    d2z = vf[2] - v0[2] * e
-    l2x = (a11 * d2x - a12 * d1x) * inv
-    l2y = (a11 * d2y - a12 * d1y) * inv
-    l2z = (a11 * d2z - a12 * d1z) * inv
-    l1x = (a22 * d1x - a12 * d2x) * inv - alpha * l2x
-    l1y = (a22 * d1y - a12 * d2y) * inv - alpha * l2y
-    l1z = (a22 * d1z - a12 * d2z) * inv - alpha * l2z
-    return -0.5 * (l2x * l2x + l2y * l2y + l2z * l2z) / m2 - (
-        vf[0] * l1x + vf[1] * l1y + vf[2] * l1z
-    )
 
 
 def exact_hamiltonian_dt_py(
