@@ -5,6 +5,16 @@ given by ``Vehicle.gravity_m_s2``.
 """
 
 from mavtraj.solver._batch import BatchSolution, solve_many
+from mavtraj.solver._route import (
+    RouteCost,
+    RouteLimit,
+    RouteProblem,
+    RouteSolution,
+    RouteTrajectory,
+    route_cost,
+    solve_route,
+    stop_at_each,
+)
 from mavtraj.solver._solve import LONG_HAUL_MIN_Q, LONG_HAUL_TOL_M, Problem, Solution, solve
 from mavtraj.solver._trajectory import Trajectory, TrajectorySample
 from mavtraj.solver._types import AeroDrag, BoundaryState, Vehicle
@@ -16,10 +26,18 @@ __all__ = [
     "BatchSolution",
     "BoundaryState",
     "Problem",
+    "RouteCost",
+    "RouteLimit",
+    "RouteProblem",
+    "RouteSolution",
+    "RouteTrajectory",
     "Solution",
     "Trajectory",
     "TrajectorySample",
     "Vehicle",
+    "route_cost",
     "solve",
     "solve_many",
+    "solve_route",
+    "stop_at_each",
 ]
