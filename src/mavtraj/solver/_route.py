@@ -54,7 +54,7 @@ from scipy.linalg import solve_banded
 from scipy.optimize import brentq, minimize
 
 from mavtraj.errors import InvalidInputError
-from mavtraj.solver._batch import _gram_v
+from mavtraj.solver._batch import _exact_v, _gram_v
 from mavtraj.solver._kernel import exact_axes
 from mavtraj.solver._solve import Solution, Status, _ExactBuilder, solve
 from mavtraj.solver._trajectory import FloatArray, Trajectory, TrajectorySample
@@ -834,7 +834,8 @@ def solve_route(
     iterations = int(res.nit)
     if not reduced(tf)[0] <= j0:  # never worse than the start (L-BFGS-B descends)
         tf = tf0
-    tf = _polish(tf, params, reduced)
+    tf, newton_steps = _polish(tf, params, legs, fixed, mask, periodic)
+    iterations += newton_steps
 
     status: Status = "ok"
     message = ""
@@ -935,10 +936,124 @@ def _initial_durations(
 def _polish(
     tf: FloatArray,
     params: _Params,
-    reduced: Callable[[FloatArray], tuple[float, FloatArray, FloatArray]],
+    legs: _Legs,
+    fixed: FloatArray,
+    mask: Any,
+    periodic: bool,
+) -> tuple[FloatArray, int]:
+    """Newton's method on the reduced problem with its analytic Hessian, from L-BFGS-B's
+    answer (which stops where J's rounding hides further decrease, ~1e-7 relative in the
+    gradient): ``d2J/dT2 = J_TT - J_Tv J_vv^{-1} J_vT`` with J_TT = dH_i/dT_i at fixed
+    boundary states, J_vT = dH_i/dv (closed form) and J_vv the tridiagonal velocity
+    matrix. Arrival-time blocks are equality constraints (a KKT solve). A step is kept only
+    if it shrinks the (projected) gradient without raising J; (durations, steps taken)."""
+    n = legs.n
+    k_wp = n + 1
+    rows = np.arange(k_wp) % n if periodic else np.arange(k_wp)
+    n_rows = n if periodic else k_wp
+    free_rows = np.ones(n_rows, dtype=bool)
+    free_rows[rows[mask]] = False
+    blocks = params.blocks
+    n_b = len(blocks)
+
+    def state(t: FloatArray) -> tuple[float, FloatArray, FloatArray, tuple[FloatArray, ...]]:
+        gr = legs.gram(t)
+        vel = legs.optimal_velocities(t, fixed, mask, periodic, gr)
+        costs, g, _, _, _ = legs.costs(t, vel, gr)
+        return float(costs.sum()), g, vel, gr
+
+    def projected(g: FloatArray, t: FloatArray) -> float:
+        r = g.copy()
+        for a, b, _ in blocks:
+            r[a:b] -= r[a:b].mean()
+        return float(np.abs(r * t).max())
+
+    j, g, vel, gr = state(tf)
+    res = projected(g, tf)
+    steps = 0
+    for _ in range(6):
+        if res <= 1e-15 * max(abs(j), 1e-300):
+            break
+        hess = _reduced_hessian(legs, tf, vel, gr, rows, n_rows, free_rows)
+        kkt = np.zeros((n + n_b, n + n_b))
+        kkt[:n, :n] = hess
+        rhs = np.zeros(n + n_b)
+        rhs[:n] = -g
+        for i, (a, b, _) in enumerate(blocks):
+            kkt[n + i, a:b] = 1.0
+            kkt[a:b, n + i] = 1.0
+        try:
+            step = np.linalg.solve(kkt, rhs)[:n]
+        except np.linalg.LinAlgError:
+            break
+        if not np.all(np.isfinite(step)):
+            break
+        shrink = float(np.max(-step / tf))
+        if shrink > 0.5:  # keep every duration above half its value
+            step *= 0.5 / shrink
+        t_new = tf + step
+        j_new, g_new, vel_new, gr_new = state(t_new)
+        res_new = projected(g_new, t_new)
+        if not (res_new < res and j_new <= j + 1e-13 * abs(j)):
+            break
+        tf, j, g, vel, gr, res = t_new, j_new, g_new, vel_new, gr_new, res_new
+        steps += 1
+    return tf, steps
+
+
+def _reduced_hessian(
+    legs: _Legs,
+    tf: FloatArray,
+    vel: FloatArray,
+    gr: tuple[FloatArray, ...],
+    rows: Any,
+    n_rows: int,
+    free_rows: Any,
 ) -> FloatArray:
-    """Nothing yet beyond L-BFGS-B (kept as the hook for a Newton polish)."""
-    return tf
+    """d2/dT2 of J(T) = min_v J(v, T) (N, N), see :func:`_polish`."""
+    n = legs.n
+    m = legs.m
+    tf1, e, m11, m12, m22 = gr
+    x0 = np.hstack([legs.wp[:-1], vel[:-1]])
+    xf = np.hstack([legs.wp[1:], vel[1:]])
+    _, _, dh = _exact_v(x0, xf, m, np.full(n, legs.kd), tf, derivative=True)
+    assert dh is not None
+    v0, vf = vel[:-1], vel[1:]
+    d1 = legs.dp - v0 * tf1[:, None]
+    d2 = vf - v0 * e[:, None]
+    l1 = m11[:, None] * d1 + m12[:, None] * d2
+    l2 = m12[:, None] * d1 + m22[:, None] * d2
+    al = legs.alpha
+    # dl/dv0 = M E, E = (-T f1, -e); dl/dvf = M F, F = (0, 1)
+    p1 = -(m11 * tf1 + m12 * e)
+    p2 = -(m12 * tf1 + m22 * e)
+    q1, q2 = m12, m22
+    m2 = m * m
+    # H = -|l2|^2 / (2 m^2) - vf . (l1 - alpha l2)
+    dh_v0 = -l2 * (p2 / m2)[:, None] - vf * (p1 - al * p2)[:, None]
+    dh_vf = -l2 * (q2 / m2)[:, None] - (l1 - al * l2) - vf * (q1 - al * q2)[:, None]
+    hess = np.diag(dh)
+    if not free_rows.any():
+        return hess
+    # J_vv: the velocity system's matrix, dense, on the free rows.
+    a = tf1 * tf1 * m11 + 2.0 * tf1 * e * m12 + e * e * m22
+    b = -(tf1 * m12 + e * m22)
+    s_mat = np.zeros((n_rows, n_rows))
+    r0, r1 = rows[:-1], rows[1:]
+    np.add.at(s_mat, (r0, r0), a)
+    np.add.at(s_mat, (r1, r1), m22)
+    np.add.at(s_mat, (r0, r1), b)
+    np.add.at(s_mat, (r1, r0), b)
+    s_free = s_mat[np.ix_(free_rows, free_rows)]
+    legs_idx = np.arange(n)
+    for ax in range(3):
+        gm = np.zeros((n_rows, n))
+        np.add.at(gm, (r0, legs_idx), dh_v0[:, ax])
+        np.add.at(gm, (r1, legs_idx), dh_vf[:, ax])
+        gf = gm[free_rows]
+        hess -= gf.T @ np.linalg.solve(s_free, gf)
+    out: FloatArray = hess
+    return out
 
 
 def _leg_trajectories(
