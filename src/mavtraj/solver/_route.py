@@ -233,6 +233,11 @@ class _Legs:
         free = ~fixed_mask
         if not free.any():
             return vel
+        # A free start or end velocity also feels the boundary term B's gradient
+        # (-/+ m^2 g_eff; B telescopes over the route and cancels at interior waypoints).
+        m2g = self.m * self.m * self.ge
+        rhs[0] -= m2g
+        rhs[n] += m2g
         # Eliminate the fixed velocities: move their couplings to the right-hand side.
         up = np.zeros(n + 1)  # up[k] couples k with k+1 (= b[k])
         up[:-1] = b
@@ -654,7 +659,8 @@ def solve_route(
         vehicle: as for :func:`~mavtraj.solver.solve` (fixed ``drag_kg_s``; the paper's
             ``aero`` rule is not supported for routes).
         start_velocity_m_s, end_velocity_m_s: velocity at the first / last waypoint [m/s];
-            ``None``: free (optimised).
+            ``None``: free (optimised; the optimum then has zero thrust at that end, the
+            transversality condition ``dJ/dv = m T = 0``: rarely what a vehicle should fly).
         max_speed_m_s, max_thrust_n, max_tilt_deg: route-wide limits (every leg), handled by
             stretching the free durations (see the module docstring); status
             ``"limit_binding"`` when they bind.
