@@ -82,6 +82,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--no-limits", action="store_true", help="ignore the profile's limits")
     p.add_argument("--method", choices=("auto", "exact", "long_haul"), default="auto")
     p.add_argument("--problem", metavar="FILE.json", help="replay a problem dumped by --json")
+    p.add_argument("--route", metavar="FILE.toml", help="a multi-waypoint route (configs/routes)")
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     p.add_argument("--plot", metavar="FILE.png", help="figure like the paper's Fig. 2")
     p.add_argument("--pareto", type=int, metavar="N", help="sweep C_I over N values (Fig. 3)")
@@ -187,6 +188,10 @@ def _pareto(args: argparse.Namespace, problem: Problem) -> list[dict[str, Any]]:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.route:  # multi-waypoint routes live in route_cli
+        from mavtraj.route_cli import run_route
+
+        return run_route(args)
     problem, prof = _problem(args)
     if args.pareto:
         rows = _pareto(args, problem)
