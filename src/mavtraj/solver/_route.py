@@ -50,12 +50,12 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.linalg import solve_banded
+from scipy.linalg.lapack import dgtsv as _dgtsv
 from scipy.optimize import brentq, minimize
 
 from mavtraj.errors import InvalidInputError
-from mavtraj.solver._batch import _exact_v, _gram_v
-from mavtraj.solver._kernel import exact_axes
+from mavtraj.solver._batch import _exact_v
+from mavtraj.solver._kernel import C11, C12, G_SERIES_MAX_X, exact_axes
 from mavtraj.solver._solve import Solution, Status, _ExactBuilder, solve
 from mavtraj.solver._trajectory import FloatArray, Trajectory, TrajectorySample
 from mavtraj.solver._types import BoundaryState, Vec3, Vehicle, finite_float, vec3
@@ -76,8 +76,10 @@ _P, _V, _A, _T = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
 _SCAN_RATIO = 2.0**0.125
 _MAX_STRETCH = 2.0**30
 #: L-BFGS-B tolerances on the reduced problem (gradient in log-duration, relative to J).
-_GTOL_REL = 1e-13
+_GTOL_REL = 1e-7
 _MAXITER = 2000
+#: Newton steps at most after L-BFGS-B (quadratic convergence: 2-4 are typical).
+_NEWTON_MAX = 12
 
 
 # --------------------------------------------------------------------------------------------
@@ -151,7 +153,7 @@ class _Legs:
 
     def gram(self, tf: FloatArray) -> tuple[FloatArray, ...]:
         """(T f1, e, M11, M12, M22) per leg."""
-        f1, g11, g12, g22, e = _gram_v(self.alpha * tf)
+        f1, g11, g12, g22, e = _gram_fast(self.alpha * tf)
         a11 = tf**3 * g11
         a12 = tf * tf * g12
         a22 = tf * g22
@@ -230,30 +232,56 @@ class _Legs:
             vel[:n][free] = sol
             vel[n] = vel[0]
             return vel
-        free = ~fixed_mask
-        if not free.any():
+        free = np.flatnonzero(~fixed_mask)
+        if free.shape[0] == 0:
             return vel
         # A free start or end velocity also feels the boundary term B's gradient
         # (-/+ m^2 g_eff; B telescopes over the route and cancels at interior waypoints).
         m2g = self.m * self.m * self.ge
         rhs[0] -= m2g
         rhs[n] += m2g
-        # Eliminate the fixed velocities: move their couplings to the right-hand side.
-        up = np.zeros(n + 1)  # up[k] couples k with k+1 (= b[k])
-        up[:-1] = b
-        fv = np.where(fixed_mask[:, None], fixed, 0.0)
-        rhs[:-1] -= up[:-1, None] * fv[1:]
-        rhs[1:] -= up[:-1, None] * fv[:-1]
-        diag = np.where(free, diag, 1.0)
-        rhs = np.where(free[:, None], rhs, fixed)
-        keep = free[:-1] & free[1:]
-        off = np.where(keep, b, 0.0)
-        ab = np.zeros((3, n + 1))
-        ab[0, 1:] = off
-        ab[1] = diag
-        ab[2, :-1] = off
-        out: FloatArray = solve_banded((1, 1), ab, rhs, check_finite=False)
-        return out
+        # The fixed velocities' couplings go to the right-hand side (fixed is 0 where free).
+        rhs[:-1] -= b[:, None] * fixed[1:]
+        rhs[1:] -= b[:, None] * fixed[:-1]
+        d = diag[free]
+        r = rhs[free]
+        if free.shape[0] == 1:
+            vel[free] = r / d[0]
+            return vel
+        # Couplings between consecutive free rows only where they are neighbours.
+        off = np.where(np.diff(free) == 1, b[free[:-1]], 0.0)
+        _, _, _, x, info = _dgtsv(off, d, off.copy(), r)
+        if info != 0:
+            raise FloatingPointError(f"tridiagonal velocity system is singular (info={info})")
+        vel[free] = x
+        return vel
+
+
+def _gram_fast(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """``_kernel.gram`` on an array (x >= 0), with the same series below G_SERIES_MAX_X
+    (evaluated as one matrix product of the powers of x and the coefficients)."""
+    if not x.any():  # no drag: the classic cubic
+        one = np.ones_like(x)
+        return one, one / 3.0, one * 0.5, one, one
+    em = np.expm1(-x)
+    e = 1.0 + em
+    f1 = -em / x
+    f2 = -em * (2.0 + em) / (2.0 * x)
+    small = x < G_SERIES_MAX_X
+    if small.all():
+        ser = np.power.outer(x, _POWERS) @ _SERIES
+        return f1, ser[:, 0], ser[:, 1], f2, e
+    g11 = (1.0 - 2.0 * f1 + f2) / (x * x)
+    g12 = (f1 - f2) / x
+    if small.any():
+        ser = np.power.outer(x[small], _POWERS) @ _SERIES
+        g11[small] = ser[:, 0]
+        g12[small] = ser[:, 1]
+    return f1, g11, g12, f2, e
+
+
+_POWERS = np.arange(len(C11), dtype=np.float64)
+_SERIES = np.array([C11, C12]).T.copy()
 
 
 def _as_waypoints(waypoints_m: ArrayLike, closed: bool) -> FloatArray:
@@ -977,7 +1005,7 @@ def _polish(
     j, g, vel, gr = state(tf)
     res = projected(g, tf)
     steps = 0
-    for _ in range(6):
+    for _ in range(_NEWTON_MAX):
         if res <= 1e-15 * max(abs(j), 1e-300):
             break
         hess = _reduced_hessian(legs, tf, vel, gr, rows, n_rows, free_rows)
@@ -997,10 +1025,14 @@ def _polish(
         shrink = float(np.max(-step / tf))
         if shrink > 0.5:  # keep every duration above half its value
             step *= 0.5 / shrink
-        t_new = tf + step
-        j_new, g_new, vel_new, gr_new = state(t_new)
-        res_new = projected(g_new, t_new)
-        if not (res_new < res and j_new <= j + 1e-13 * abs(j)):
+        for _ in range(8):  # backtracking: the step must not raise J nor the gradient
+            t_new = tf + step
+            j_new, g_new, vel_new, gr_new = state(t_new)
+            res_new = projected(g_new, t_new)
+            if res_new < res and j_new <= j + 1e-13 * abs(j):
+                break
+            step *= 0.5
+        else:
             break
         tf, j, g, vel, gr, res = t_new, j_new, g_new, vel_new, gr_new, res_new
         steps += 1
