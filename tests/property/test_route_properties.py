@@ -69,7 +69,7 @@ def test_route_is_optimal_continuous_and_hits_its_waypoints(case) -> None:
         np.testing.assert_allclose(sa.acceleration, sb.acceleration, rtol=0, atol=1e-9 * ascale)
 
 
-@PROFILE
+@settings(PROFILE, max_examples=25)
 @given(routes(), st.floats(0.3, 0.9))
 def test_speed_limit_holds_at_dense_samples(case, frac) -> None:
     wp, veh, _, _ = case
@@ -81,3 +81,6 @@ def test_speed_limit_holds_at_dense_samples(case, frac) -> None:
     speed = np.linalg.norm(sol.trajectory.sample(t).velocity, axis=1)
     assert speed.max() <= vmax * (1 + 1e-9)
     assert sol.cost >= free.cost
+    # the per-leg refinement never loses against the uniform stretch
+    uniform = solve_route(wp, veh, max_speed_m_s=vmax, refine_limits=False)
+    assert sol.cost <= uniform.cost

@@ -320,6 +320,20 @@ def test_limits_bind_and_hold_at_dense_samples(kw, peak) -> None:
                                atol=1e-9)  # fmt: skip
 
 
+def test_per_leg_refinement_beats_the_uniform_stretch_and_stays_feasible() -> None:
+    wp = random_route(3, 12) * 20.0
+    uniform = solve_route(wp, FIREFLY, max_speed_m_s=45.0, refine_limits=False)
+    sol = solve_route(wp, FIREFLY, max_speed_m_s=45.0)
+    assert uniform.status == sol.status == "limit_binding"
+    assert "per leg" in sol.message and "per leg" not in uniform.message
+    assert sol.cost < uniform.cost * (1 - 1e-3)
+    for s in (sol, uniform):
+        t = np.linspace(0.0, s.duration_s, 40001)
+        assert np.linalg.norm(s.trajectory.sample(t).velocity, axis=1).max() <= 45.0 * (1 + 1e-9)
+    # the legs far from the limit are not slowed down as much as by the uniform stretch
+    assert np.any(sol.leg_durations_s < uniform.leg_durations_s * 0.99)
+
+
 def test_loose_limits_return_the_optimum() -> None:
     free = solve_route(ZIGZAG, PHANTOM)
     sol = solve_route(ZIGZAG, PHANTOM, max_speed_m_s=100.0, max_thrust_n=100.0, max_tilt_deg=80.0)

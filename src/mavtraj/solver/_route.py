@@ -61,6 +61,7 @@ from mavtraj.solver._trajectory import FloatArray, Trajectory, TrajectorySample
 from mavtraj.solver._types import BoundaryState, Vec3, Vehicle, finite_float, vec3
 
 __all__ = [
+    "REFINE_MAX_LEGS",
     "RouteCost",
     "RouteLimit",
     "RouteProblem",
@@ -78,6 +79,14 @@ _MAX_STRETCH = 2.0**30
 #: L-BFGS-B tolerances on the reduced problem (gradient in log-duration, relative to J).
 _GTOL_REL = 1e-7
 _MAXITER = 2000
+#: Routes with up to this many free legs get the per-leg refinement under binding limits
+#: (its constraint Jacobian costs one evaluation of every leg's peaks per leg).
+REFINE_MAX_LEGS = 24
+#: The refinement changes each free leg's duration by at most this factor (log) either way,
+#: and constrains during its search the legs whose margin at the uniform stretch is below
+#: _REFINE_NEAR (relative to the limit).
+_REFINE_RANGE = math.log(4.0)
+_REFINE_NEAR = 0.25
 #: Newton steps at most after L-BFGS-B (quadratic convergence: 2-4 are typical).
 _NEWTON_MAX = 12
 
@@ -679,6 +688,7 @@ def solve_route(
     closed: bool = False,
     periodic: bool = False,
     limits: Sequence[RouteLimit] = (),
+    refine_limits: bool = True,
 ) -> RouteSolution:
     """The cheapest flight through ``waypoints_m`` in order: J = sum of the leg costs.
 
@@ -700,6 +710,9 @@ def solve_route(
             start and at the end (a lap that can be flown repeatedly); start/end velocities
             must then be left at their defaults.
         limits: extra :class:`RouteLimit` entries (any per-trajectory peak function).
+        refine_limits: when a limit binds, improve the uniform stretch leg by leg (SLSQP on
+            the leg durations with the leg peaks as constraints, for routes of up to
+            ``REFINE_MAX_LEGS`` free legs; kept only if feasible and cheaper).
 
     Returns a :class:`RouteSolution` (status ``"ok"``, ``"limit_binding"`` or
     ``"infeasible"`` with a message naming the leg or waypoint). Bad input raises
@@ -831,115 +844,230 @@ def solve_route(
                     f"{int(k)}: no route can respect it"
                 )
 
-    params = _Params(n, times)
-    nfev = 0
+    # Extreme trial durations (a line search far out) overflow harmlessly: the results are
+    # checked for finiteness where they are used.
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
+        params = _Params(n, times)
+        nfev = 0
 
-    def reduced(tf: FloatArray) -> tuple[float, FloatArray, FloatArray]:
-        nonlocal nfev
-        nfev += 1
-        gr = legs.gram(tf)
-        vel = legs.optimal_velocities(tf, fixed, mask, periodic, gr)
-        costs, dt, _, _, _ = legs.costs(tf, vel, gr)
-        return float(costs.sum()), dt, vel
+        def reduced(tf: FloatArray) -> tuple[float, FloatArray, FloatArray]:
+            nonlocal nfev
+            nfev += 1
+            gr = legs.gram(tf)
+            vel = legs.optimal_velocities(tf, fixed, mask, periodic, gr)
+            costs, dt, _, _, _ = legs.costs(tf, vel, gr)
+            return float(costs.sum()), dt, vel
 
-    tf0 = params.fit(_initial_durations(legs, fixed, mask, reduced))
+        tf0 = params.fit(_initial_durations(legs, fixed, mask, reduced))
 
-    def fun(z: FloatArray) -> tuple[float, FloatArray]:
-        tf = params.to_tf(z)
-        j, g, _ = reduced(tf)
-        if not math.isfinite(j):
-            return math.inf, np.zeros_like(z)
-        return j, params.grad_z(tf, g)
+        def fun(z: FloatArray) -> tuple[float, FloatArray]:
+            tf = params.to_tf(z)
+            j, g, _ = reduced(tf)
+            if not math.isfinite(j):
+                return math.inf, np.zeros_like(z)
+            return j, params.grad_z(tf, g)
 
-    j0 = reduced(tf0)[0]
-    res = minimize(
-        fun,
-        params.to_z(tf0),
-        jac=True,
-        method="L-BFGS-B",
-        options={
-            "maxiter": _MAXITER,
-            "ftol": 1e-16,
-            "gtol": _GTOL_REL * max(abs(j0), 1e-300),
-            "maxcor": 20,
-        },
-    )
-    tf = params.to_tf(np.asarray(res.x))
-    iterations = int(res.nit)
-    if not reduced(tf)[0] <= j0:  # never worse than the start (L-BFGS-B descends)
-        tf = tf0
-    tf, newton_steps = _polish(tf, params, legs, fixed, mask, periodic)
-    iterations += newton_steps
+        j0 = reduced(tf0)[0]
+        res = minimize(
+            fun,
+            params.to_z(tf0),
+            jac=True,
+            method="L-BFGS-B",
+            options={
+                "maxiter": _MAXITER,
+                "ftol": 1e-16,
+                "gtol": _GTOL_REL * max(abs(j0), 1e-300),
+                "maxcor": 20,
+            },
+        )
+        tf = params.to_tf(np.asarray(res.x))
+        iterations = int(res.nit)
+        if not reduced(tf)[0] <= j0:  # never worse than the start (L-BFGS-B descends)
+            tf = tf0
+        tf, newton_steps = _polish(tf, params, legs, fixed, mask, periodic)
+        iterations += newton_steps
 
-    status: Status = "ok"
-    message = ""
-    factor = 1.0
-    if all_limits:
-        free = np.zeros(n, dtype=bool)
-        free[params.free_from :] = True
+        status: Status = "ok"
+        message = ""
+        factor = 1.0
+        if all_limits:
+            free = np.zeros(n, dtype=bool)
+            free[params.free_from :] = True
 
-        def stretched(s: float) -> FloatArray:
-            return np.where(free, tf * s, tf)
+            def stretched(s: float) -> FloatArray:
+                return np.where(free, tf * s, tf)
 
-        def excess(s: float) -> tuple[float, int, RouteLimit]:
-            t = stretched(s)
+            def excess(s: float) -> tuple[float, int, RouteLimit]:
+                t = stretched(s)
+                vel = legs.optimal_velocities(t, fixed, mask, periodic)
+                trs = _leg_trajectories(legs, t, vel, vehicle)
+                worst, leg, lim_w = -math.inf, 0, all_limits[0]
+                for i, tr in enumerate(trs):
+                    for lim in all_limits:
+                        e = lim.excess(tr)
+                        if e > worst:
+                            worst, leg, lim_w = e, i, lim
+                return worst, leg, lim_w
+
+            e0, leg0, lim0 = excess(1.0)
+            if e0 > 0.0:
+                if not free.any():
+                    return infeasible(
+                        f"leg {leg0} (waypoint {leg0} to {leg0 + 1}) breaks {lim0.name}="
+                        f"{lim0.value!r} and every arrival time is fixed"
+                    )
+                prev, s = 1.0, _SCAN_RATIO
+                found = None
+                while s <= _MAX_STRETCH:
+                    if excess(s)[0] <= 0.0:
+                        found = (prev, s)
+                        break
+                    prev, s = s, s * _SCAN_RATIO
+                if found is None:
+                    _, leg1, lim1 = excess(_MAX_STRETCH)
+                    peak = lim1.peak(
+                        _leg_trajectories(
+                            legs,
+                            stretched(_MAX_STRETCH),
+                            legs.optimal_velocities(stretched(_MAX_STRETCH), fixed, mask, periodic),
+                            vehicle,
+                        )[leg1]
+                    )[0]
+                    return infeasible(
+                        f"leg {leg1} (waypoint {leg1} to {leg1 + 1}) breaks {lim1.name}="
+                        f"{lim1.value!r} (peak {peak:.6g} {lim1.unit}) for every stretch of the "
+                        f"free durations up to {_MAX_STRETCH:g}x"
+                        + (" (leg in a block of fixed arrival times)" if not free[leg1] else "")
+                    )
+                lo, hi = found
+                b = brentq(lambda s: excess(s)[0], lo, hi, xtol=1e-12 * lo, rtol=1e-13)
+                while excess(b)[0] > 0.0:  # keep the feasible side
+                    b *= 1.0 + 1e-12
+                factor = float(b)
+                tf = stretched(factor)
+                status = "limit_binding"
+                message = (
+                    f"the optimum breaks {lim0.name}={lim0.value!r} on leg {leg0} (waypoint "
+                    f"{leg0} to {leg0 + 1}); free leg durations stretched by {factor:.9g}"
+                )
+                n_free = int(free.sum())
+                if refine_limits and 1 < n_free <= REFINE_MAX_LEGS:
+                    t_ref, gain = _refine_under_limits(
+                        tf, free, legs, fixed, mask, periodic, all_limits, vehicle, reduced
+                    )
+                    if gain > 0.0:
+                        tf = t_ref
+                        message += (
+                            f", then per leg (SLSQP on the leg limits): J {100 * gain:.3g} % "
+                            "below the uniform stretch"
+                        )
+        vel = legs.optimal_velocities(tf, fixed, mask, periodic)
+        sol = _make_solution(
+            status, problem, legs, tf, vel, t_start, message, iterations, factor, wp, vehicle
+        )
+        sol.nfev = nfev
+        return sol
+
+
+def _refine_under_limits(
+    tf: FloatArray,
+    free: Any,
+    legs: _Legs,
+    fixed: FloatArray,
+    mask: Any,
+    periodic: bool,
+    limits: Sequence[RouteLimit],
+    vehicle: Vehicle,
+    reduced: Callable[[FloatArray], tuple[float, FloatArray, FloatArray]],
+) -> tuple[FloatArray, float]:
+    """From the feasible uniform stretch ``tf``: min J(T) over the free legs' durations with
+    ``peak_leg <= limit`` for every leg and limit (SLSQP, analytic dJ/dT, finite-difference
+    constraint Jacobian). The answer is made feasible by the smallest further uniform
+    stretch (SLSQP may end a hair outside) and checked; (durations, relative gain in J),
+    gain 0 if nothing better was found."""
+    idx = np.flatnonzero(free)
+    j0 = reduced(tf)[0]
+    scale = max(abs(j0), 1e-300)
+
+    def t_of(z: FloatArray) -> FloatArray:
+        t = tf.copy()
+        t[idx] = np.exp(z)
+        return t
+
+    def obj(z: FloatArray) -> tuple[float, FloatArray]:
+        t = t_of(z)
+        j, g, _ = reduced(t)
+        return j / scale, (g * t)[idx] / scale
+
+    def margins(t: FloatArray) -> FloatArray:
+        vel = legs.optimal_velocities(t, fixed, mask, periodic)
+        trs = _leg_trajectories(legs, t, vel, vehicle)
+        return np.array([-lim.excess(tr) for tr in trs for lim in limits])
+
+    # Only the legs near a limit are constrained during the search (each constrained leg
+    # costs one peak evaluation per free leg in the Jacobian): those within _REFINE_NEAR of
+    # it at the uniform stretch, plus any the search then pushes over (then searched again).
+    # The answer is checked on every leg below.
+    m0 = margins(tf).reshape(len(tf), len(limits))
+    near = set(np.flatnonzero((m0 < _REFINE_NEAR).any(axis=1)).tolist())
+    z0 = np.log(tf[idx])
+    bounds = list(zip(z0 - _REFINE_RANGE, z0 + _REFINE_RANGE, strict=True))
+    res = None
+    for _ in range(3):
+        only = np.array(sorted(near), dtype=int)
+
+        def near_margins(z: FloatArray, only: Any = only) -> FloatArray:
+            t = t_of(z)
             vel = legs.optimal_velocities(t, fixed, mask, periodic)
-            trs = _leg_trajectories(legs, t, vel, vehicle)
-            worst, leg, lim_w = -math.inf, 0, all_limits[0]
-            for i, tr in enumerate(trs):
-                for lim in all_limits:
-                    e = lim.excess(tr)
-                    if e > worst:
-                        worst, leg, lim_w = e, i, lim
-            return worst, leg, lim_w
+            trs = _leg_trajectories(legs, t, vel, vehicle, only=only)
+            out = np.array([-lim.excess(tr) for tr in trs for lim in limits])
+            return np.where(np.isfinite(out), out, -1.0)
 
-        e0, leg0, lim0 = excess(1.0)
-        if e0 > 0.0:
-            if not free.any():
-                return infeasible(
-                    f"leg {leg0} (waypoint {leg0} to {leg0 + 1}) breaks {lim0.name}="
-                    f"{lim0.value!r} and every arrival time is fixed"
-                )
-            prev, s = 1.0, _SCAN_RATIO
-            found = None
-            while s <= _MAX_STRETCH:
-                if excess(s)[0] <= 0.0:
-                    found = (prev, s)
-                    break
-                prev, s = s, s * _SCAN_RATIO
-            if found is None:
-                _, leg1, lim1 = excess(_MAX_STRETCH)
-                peak = lim1.peak(
-                    _leg_trajectories(
-                        legs,
-                        stretched(_MAX_STRETCH),
-                        legs.optimal_velocities(stretched(_MAX_STRETCH), fixed, mask, periodic),
-                        vehicle,
-                    )[leg1]
-                )[0]
-                return infeasible(
-                    f"leg {leg1} (waypoint {leg1} to {leg1 + 1}) breaks {lim1.name}="
-                    f"{lim1.value!r} (peak {peak:.6g} {lim1.unit}) for every stretch of the "
-                    f"free durations up to {_MAX_STRETCH:g}x"
-                    + (" (leg in a block of fixed arrival times)" if not free[leg1] else "")
-                )
-            lo, hi = found
-            b = brentq(lambda s: excess(s)[0], lo, hi, xtol=1e-12 * lo, rtol=1e-13)
-            while excess(b)[0] > 0.0:  # keep the feasible side
-                b *= 1.0 + 1e-12
-            factor = float(b)
-            tf = stretched(factor)
-            status = "limit_binding"
-            message = (
-                f"the optimum breaks {lim0.name}={lim0.value!r} on leg {leg0} (waypoint "
-                f"{leg0} to {leg0 + 1}); free leg durations stretched by {factor:.9g}"
+        try:
+            res = minimize(
+                obj,
+                z0,
+                jac=True,
+                method="SLSQP",
+                bounds=bounds,
+                constraints=[{"type": "ineq", "fun": near_margins}],
+                options={"maxiter": 60, "ftol": 1e-12},
             )
-    vel = legs.optimal_velocities(tf, fixed, mask, periodic)
-    sol = _make_solution(
-        status, problem, legs, tf, vel, t_start, message, iterations, factor, wp, vehicle
-    )
-    sol.nfev = nfev
-    return sol
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError):  # pragma: no cover
+            return tf, 0.0
+        m1 = margins(t_of(np.asarray(res.x))).reshape(len(tf), len(limits))
+        broken = set(np.flatnonzero((m1 < -1e-6).any(axis=1)).tolist()) - near
+        if not broken:
+            break
+        near |= broken
+    assert res is not None
+    cand = t_of(np.asarray(res.x))
+    if not np.all(np.isfinite(cand)):
+        return tf, 0.0
+
+    def feasible(s: float) -> bool:
+        return bool(margins(np.where(free, cand * s, cand)).min() >= 0.0)
+
+    if not feasible(1.0):  # SLSQP may stop outside: the smallest uniform stretch that fixes it
+        lo, d = 1.0, 1e-9
+        while not feasible(1.0 + d):
+            lo, d = 1.0 + d, d * 8.0
+            if d > 1.0:
+                return tf, 0.0
+        hi = 1.0 + d
+        for _ in range(40):
+            if hi - lo <= 1e-12 * hi:
+                break
+            mid = 0.5 * (lo + hi)
+            if feasible(mid):
+                hi = mid
+            else:
+                lo = mid
+        cand = np.where(free, cand * hi, cand)
+    j = reduced(cand)[0]
+    if not j < j0:
+        return tf, 0.0
+    return cand, (j0 - j) / abs(j0)
 
 
 def _initial_durations(
@@ -1095,11 +1223,11 @@ def _reduced_hessian(
 
 
 def _leg_trajectories(
-    legs: _Legs, tf: FloatArray, vel: FloatArray, vehicle: Vehicle
+    legs: _Legs, tf: FloatArray, vel: FloatArray, vehicle: Vehicle, only: Any = None
 ) -> list[Trajectory]:
     out = []
     ge = (float(legs.ge[0]), float(legs.ge[1]), float(legs.ge[2]))
-    for i in range(legs.n):
+    for i in range(legs.n) if only is None else (int(k) for k in only):
         p0 = (float(legs.wp[i, 0]), float(legs.wp[i, 1]), float(legs.wp[i, 2]))
         pf = (float(legs.wp[i + 1, 0]), float(legs.wp[i + 1, 1]), float(legs.wp[i + 1, 2]))
         v0 = (float(vel[i, 0]), float(vel[i, 1]), float(vel[i, 2]))
