@@ -50,7 +50,12 @@ def leg_end_states(sol, i: int, end: bool) -> np.ndarray:
 
 
 # -- equivalence with the single-segment solver ---------------------------------------------
-@pytest.mark.parametrize("veh", [PHANTOM, FIREFLY, NODRAG], ids=["phantom", "firefly", "nodrag"])
+WINDY = Vehicle(1.388, 0.08, 10.0, (0.0, 0.0, 9.81), wind_m_s=(4.0, -2.0, 0.5))
+
+
+@pytest.mark.parametrize(
+    "veh", [PHANTOM, FIREFLY, NODRAG, WINDY], ids=["phantom", "firefly", "nodrag", "wind"]
+)
 @pytest.mark.parametrize(
     ("goal", "v0", "vf"),
     [
@@ -170,7 +175,9 @@ def test_stop_at_every_waypoint_is_stop_at_each() -> None:
 
 
 # -- the trajectory ----------------------------------------------------------------------------
-@pytest.mark.parametrize("veh", [PHANTOM, NODRAG, FIREFLY], ids=["phantom", "nodrag", "firefly"])
+@pytest.mark.parametrize(
+    "veh", [PHANTOM, NODRAG, FIREFLY, WINDY], ids=["phantom", "nodrag", "firefly", "wind"]
+)
 def test_continuity_and_waypoints_hit(veh) -> None:
     scale = 20.0 if veh is FIREFLY else 1.0
     wp = np.asarray(ZIGZAG, dtype=float) * scale
@@ -382,6 +389,9 @@ def test_infeasible_limits_name_the_leg_or_waypoint() -> None:
         ({"arrival_times_s": {2: 5.0, 3: 4.0}}, "arrival_times_s[3]"),
         ({"arrival_times_s": {1: math.nan}}, "arrival_times_s[1]"),
         ({"periodic": True}, "closed=True"),
+        ({"stop_at": [0]}, "waypoint 0 is the route's start: set start_velocity_m_s"),
+        ({"velocities_m_s": {-1: (1, 0, 0)}}, "waypoint 5 is the route's end"),
+        ({"stop_at": [2], "velocities_m_s": {2: (1, 0, 0)}}, "in stop_at and has a fixed"),
         ({"closed": True, "waypoints_m": [[0, 0, 0], [1, 0, 0], [0, 0, 0]]}, "do not repeat"),
     ],
 )

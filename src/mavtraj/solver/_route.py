@@ -754,7 +754,18 @@ def solve_route(
             if val is not None:
                 fixed[k] = vec3("solve_route", name, val)
                 mask[k] = True
-    stops = tuple(sorted({_index("stop_at", k, n_user) for k in stop_at}))
+
+    def not_an_end(name: str, k: int) -> int:
+        # The ends' velocities are start/end_velocity_m_s (a periodic loop's waypoint 0 is free)
+        if (k == 0 and not periodic) or (k == n and not closed):
+            which = "start_velocity_m_s" if k == 0 else "end_velocity_m_s"
+            raise InvalidInputError(
+                f"solve_route.{name}: waypoint {k} is the route's "
+                f"{'start' if k == 0 else 'end'}: set {which} instead"
+            )
+        return k
+
+    stops = tuple(sorted({not_an_end("stop_at", _index("stop_at", k, n_user)) for k in stop_at}))
     for k in stops:
         fixed[k] = 0.0
         mask[k] = True
@@ -762,7 +773,7 @@ def solve_route(
             fixed[n], mask[n] = 0.0, True
     fixed_vel: dict[int, Vec3] = {}
     for k_raw, val in (velocities_m_s or {}).items():
-        k = _index("velocities_m_s", k_raw, n_user)
+        k = not_an_end("velocities_m_s", _index("velocities_m_s", k_raw, n_user))
         if k in stops:
             raise InvalidInputError(
                 f"solve_route: waypoint {k} is in stop_at and has a fixed velocity"
