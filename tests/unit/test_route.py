@@ -19,6 +19,7 @@ from mavtraj.solver import (
     AeroDrag,
     BoundaryState,
     RouteLimit,
+    RouteProblem,
     RouteTrajectory,
     Trajectory,
     Vehicle,
@@ -291,6 +292,28 @@ def test_summary_is_strict_json_with_per_leg_entries() -> None:
     d = json.loads(json.dumps(bad.summary(), allow_nan=False))
     assert d["status"] == "infeasible" and d["cost"] is None
     assert "solve_route(" in repr(sol)
+
+
+def test_problem_round_trips_through_json_and_repr() -> None:
+    sol = solve_route(
+        ZIGZAG[:-1],
+        WINDY,
+        closed=True,
+        stop_at=[2],
+        velocities_m_s={3: (1.0, 0.5, 0.0)},
+        arrival_times_s={4: 14.0},
+        max_speed_m_s=9.0,
+    )
+    d = json.loads(json.dumps(sol.summary(), allow_nan=False))
+    again = RouteProblem.from_dict(d["problem"]).solve()
+    assert again.cost == sol.cost and again.duration_s == sol.duration_s
+    np.testing.assert_array_equal(again.velocities_m_s, sol.velocities_m_s)
+    from mavtraj import solver as ns
+
+    by_repr = eval(repr(sol.problem), {"solve_route": ns.solve_route, "Vehicle": ns.Vehicle})
+    assert by_repr.cost == sol.cost
+    with pytest.raises(InvalidInputError, match="malformed route problem"):
+        RouteProblem.from_dict({"vehicle": {"mass_kg": 1.0}})
 
 
 # -- limits ------------------------------------------------------------------------------------

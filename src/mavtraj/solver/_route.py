@@ -412,6 +412,57 @@ class RouteProblem:
             "periodic": self.periodic,
         }
 
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> RouteProblem:
+        """The inverse of :meth:`to_dict` (a route's ``--json`` ``problem`` entry)."""
+        try:
+            return cls(
+                waypoints_m=tuple(vec3("RouteProblem", "waypoints_m", w) for w in d["waypoints_m"]),
+                vehicle=Vehicle(**d["vehicle"]),
+                start_velocity_m_s=d.get("start_velocity_m_s", (0.0, 0.0, 0.0)),
+                end_velocity_m_s=d.get("end_velocity_m_s", (0.0, 0.0, 0.0)),
+                max_speed_m_s=d.get("max_speed_m_s"),
+                max_thrust_n=d.get("max_thrust_n"),
+                max_tilt_deg=d.get("max_tilt_deg"),
+                stop_at=tuple(d.get("stop_at", ())),
+                velocities_m_s=tuple(
+                    (int(k), vec3("RouteProblem", f"velocities_m_s[{k}]", v))
+                    for k, v in d.get("velocities_m_s", {}).items()
+                ),
+                arrival_times_s=tuple(
+                    (int(k), float(v)) for k, v in d.get("arrival_times_s", {}).items()
+                ),
+                closed=bool(d.get("closed", False)),
+                periodic=bool(d.get("periodic", False)),
+            )
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            if isinstance(exc, InvalidInputError):
+                raise
+            raise InvalidInputError(f"malformed route problem description: {exc!r}") from None
+
+    def solve(self, **kwargs: Any) -> RouteSolution:
+        """Solve it again (``kwargs``: ``limits``, ``refine_limits``, which are not stored)."""
+        ends: dict[str, Any] = {}
+        if not self.periodic:
+            ends = {
+                "start_velocity_m_s": self.start_velocity_m_s,
+                "end_velocity_m_s": self.end_velocity_m_s,
+            }
+        return solve_route(
+            np.array(self.waypoints_m),
+            self.vehicle,
+            max_speed_m_s=self.max_speed_m_s,
+            max_thrust_n=self.max_thrust_n,
+            max_tilt_deg=self.max_tilt_deg,
+            stop_at=self.stop_at,
+            velocities_m_s=dict(self.velocities_m_s),
+            arrival_times_s=dict(self.arrival_times_s),
+            closed=self.closed,
+            periodic=self.periodic,
+            **ends,
+            **kwargs,
+        )
+
 
 # --------------------------------------------------------------------------------------------
 class RouteTrajectory(Trajectory):
