@@ -81,12 +81,14 @@ _GTOL_REL = 1e-7
 _MAXITER = 2000
 #: Routes with up to this many free legs get the per-leg refinement under binding limits
 #: (its constraint Jacobian costs one evaluation of every leg's peaks per leg).
-REFINE_MAX_LEGS = 24
+REFINE_MAX_LEGS = 12
 #: The refinement changes each free leg's duration by at most this factor (log) either way,
 #: and constrains during its search the legs whose margin at the uniform stretch is below
 #: _REFINE_NEAR (relative to the limit).
 _REFINE_RANGE = math.log(4.0)
 _REFINE_NEAR = 0.25
+#: Leg-peak evaluations the refinement may spend (~0.1-0.5 ms each): bounds it to ~1-2 s.
+_REFINE_BUDGET = 6000
 #: Newton steps at most after L-BFGS-B (quadratic convergence: 2-4 are typical).
 _NEWTON_MAX = 12
 
@@ -1056,7 +1058,10 @@ def _refine_under_limits(
         t[idx] = np.exp(z)
         return t
 
+    last = [np.log(tf[idx])]  # the latest point SLSQP asked about
+
     def obj(z: FloatArray) -> tuple[float, FloatArray]:
+        last[0] = z.copy()
         t = t_of(z)
         j, g, _ = reduced(t)
         return j / scale, (g * t)[idx] / scale
@@ -1069,21 +1074,38 @@ def _refine_under_limits(
     # Only the legs near a limit are constrained during the search (each constrained leg
     # costs one peak evaluation per free leg in the Jacobian): those within _REFINE_NEAR of
     # it at the uniform stretch, plus any the search then pushes over (then searched again).
-    # The answer is checked on every leg below.
+    # The work is bounded by a count of leg-peak evaluations (_REFINE_BUDGET, deterministic);
+    # when it runs out the cheapest nearly feasible point seen is taken. The answer is
+    # checked on every leg below.
     m0 = margins(tf).reshape(len(tf), len(limits))
     near = set(np.flatnonzero((m0 < _REFINE_NEAR).any(axis=1)).tolist())
     z0 = np.log(tf[idx])
     bounds = list(zip(z0 - _REFINE_RANGE, z0 + _REFINE_RANGE, strict=True))
-    res = None
+    spent = 0
+    best: list[Any] = [math.inf, z0]
+
+    class _Budget(Exception):
+        pass
+
+    z_end = z0
     for _ in range(3):
         only = np.array(sorted(near), dtype=int)
 
         def near_margins(z: FloatArray, only: Any = only) -> FloatArray:
+            nonlocal spent
+            if spent >= _REFINE_BUDGET:
+                raise _Budget
+            spent += only.shape[0]
             t = t_of(z)
             vel = legs.optimal_velocities(t, fixed, mask, periodic)
             trs = _leg_trajectories(legs, t, vel, vehicle, only=only)
             out = np.array([-lim.excess(tr) for tr in trs for lim in limits])
-            return np.where(np.isfinite(out), out, -1.0)
+            out = np.where(np.isfinite(out), out, -1.0)
+            if out.min() >= -1e-9:
+                j = reduced(t)[0]
+                if j < best[0]:
+                    best[0], best[1] = j, z.copy()
+            return out
 
         try:
             res = minimize(
@@ -1095,38 +1117,49 @@ def _refine_under_limits(
                 constraints=[{"type": "ineq", "fun": near_margins}],
                 options={"maxiter": 60, "ftol": 1e-12},
             )
+            z_end = np.asarray(res.x)
+        except _Budget:
+            z_end = np.asarray(best[1])
+            break
         except (ValueError, FloatingPointError, np.linalg.LinAlgError):  # pragma: no cover
             return tf, 0.0
-        m1 = margins(t_of(np.asarray(res.x))).reshape(len(tf), len(limits))
+        m1 = margins(t_of(z_end)).reshape(len(tf), len(limits))
         broken = set(np.flatnonzero((m1 < -1e-6).any(axis=1)).tolist()) - near
         if not broken:
             break
         near |= broken
-    assert res is not None
-    cand = t_of(np.asarray(res.x))
-    if not np.all(np.isfinite(cand)):
+
+    def repaired(z: FloatArray) -> tuple[FloatArray, float] | None:
+        """``t_of(z)`` made feasible on every leg by the smallest uniform stretch, and J."""
+        cand = t_of(z)
+        if not np.all(np.isfinite(cand)):
+            return None
+
+        def feasible(s: float) -> bool:
+            return bool(margins(np.where(free, cand * s, cand)).min() >= 0.0)
+
+        if not feasible(1.0):  # SLSQP may stop outside: stretch to the boundary
+            lo, d = 1.0, 1e-9
+            while not feasible(1.0 + d):
+                lo, d = 1.0 + d, d * 8.0
+                if d > 1.0:
+                    return None
+            hi = 1.0 + d
+            for _ in range(40):
+                if hi - lo <= 1e-12 * hi:
+                    break
+                mid = 0.5 * (lo + hi)
+                if feasible(mid):
+                    hi = mid
+                else:
+                    lo = mid
+            cand = np.where(free, cand * hi, cand)
+        return cand, reduced(cand)[0]
+
+    found = [r for r in (repaired(z) for z in (z_end, last[0], best[1])) if r is not None]
+    if not found:
         return tf, 0.0
-
-    def feasible(s: float) -> bool:
-        return bool(margins(np.where(free, cand * s, cand)).min() >= 0.0)
-
-    if not feasible(1.0):  # SLSQP may stop outside: the smallest uniform stretch that fixes it
-        lo, d = 1.0, 1e-9
-        while not feasible(1.0 + d):
-            lo, d = 1.0 + d, d * 8.0
-            if d > 1.0:
-                return tf, 0.0
-        hi = 1.0 + d
-        for _ in range(40):
-            if hi - lo <= 1e-12 * hi:
-                break
-            mid = 0.5 * (lo + hi)
-            if feasible(mid):
-                hi = mid
-            else:
-                lo = mid
-        cand = np.where(free, cand * hi, cand)
-    j = reduced(cand)[0]
+    cand, j = min(found, key=lambda r: r[1])
     if not j < j0:
         return tf, 0.0
     return cand, (j0 - j) / abs(j0)
