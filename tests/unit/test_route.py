@@ -149,10 +149,11 @@ def test_optimum_beats_stop_at_each_and_100_perturbations(veh, route) -> None:
     rng = np.random.default_rng(1234)
     vs = sol.velocities_m_s
     vscale = max(1.0, float(np.abs(vs).max()))
-    for _ in range(100):
+    for k in range(100):
+        size = (0.002, 0.02, 0.2)[k % 3]  # tiny, small and large perturbations
         v = vs.copy()
-        v[1:-1] += rng.normal(0.0, 0.02 * vscale, v[1:-1].shape)
-        t = sol.leg_durations_s * np.exp(rng.normal(0.0, 0.02, sol.leg_durations_s.shape))
+        v[1:-1] += rng.normal(0.0, size * vscale, v[1:-1].shape)
+        t = sol.leg_durations_s * np.exp(rng.normal(0.0, size, sol.leg_durations_s.shape))
         assert route_cost(wp, v, t, veh).cost >= sol.cost
 
 
@@ -196,6 +197,10 @@ def test_continuity_and_waypoints_hit(veh) -> None:
     # sampling the route at the arrival times gives the waypoints
     s = tr.sample(sol.arrival_times_s)
     np.testing.assert_allclose(s.position, wp, rtol=0, atol=1e-9 * scale)
+    # at a waypoint's own time the later leg is sampled
+    np.testing.assert_array_equal(
+        tr.leg_index(sol.arrival_times_s), [*range(len(wp) - 1), len(wp) - 2]
+    )
     np.testing.assert_allclose(s.velocity[[0, -1]], 0.0, atol=1e-9)
     # a dense sample is continuous (no jumps between neighbouring samples)
     t = np.linspace(0.0, tr.duration_s, 20001)

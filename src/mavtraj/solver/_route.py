@@ -49,7 +49,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 from scipy.linalg.lapack import dgtsv as _dgtsv
 from scipy.optimize import brentq, minimize
 
@@ -508,10 +508,10 @@ class RouteTrajectory(Trajectory):
             f"cost={self.cost!r}>"
         )
 
-    def leg_index(self, t: ArrayLike) -> FloatArray:
+    def leg_index(self, t: ArrayLike) -> NDArray[np.intp]:
         """The leg sampled at each time (N,) -> int indices."""
         tt = self._times(t)
-        idx: FloatArray = np.clip(
+        idx: NDArray[np.intp] = np.clip(
             np.searchsorted(self.leg_start_s, tt, side="right") - 1, 0, len(self.legs) - 1
         )
         return idx
