@@ -387,6 +387,7 @@ def plot_route(
     if tr is None:
         raise InvalidInputError(f"no trajectory to plot: {sol.message}")
     t = np.linspace(0.0, tr.duration_s, max(801, 40 * len(sol.leg_durations_s)))
+    t = np.union1d(t, sol.arrival_times_s)  # the waypoints themselves (stops show as 0)
     s = tr.sample(t)
     labels = ("E", "N", "U") if frame == "enu" else ("N", "E", "D")
     fig = plt.figure(figsize=(13, 5.5))
