@@ -34,10 +34,13 @@ The math (per axis; the three axes share each leg's Gramian, see ``_kernel``):
 
 Limits (peak speed, thrust, tilt, or any per-trajectory peak function, see
 :class:`RouteLimit`): if the optimum breaks one, the durations of the free (not time-fixed)
-legs are stretched by one common factor, velocities re-optimised for each factor, to the
-smallest factor that respects every limit on every leg (scan, then Brent's method): a
-feasible plan, the cheapest *among uniform stretches*, not in general the exact constrained
-optimum (which would stretch only the legs near the binding peak).
+legs are first stretched by one common factor, velocities re-optimised for each factor, to
+the smallest factor that respects every limit on every leg (scan, then Brent's method):
+feasible by construction, the cheapest *among uniform stretches*. For routes of up to
+``REFINE_MAX_LEGS`` free legs that plan is then refined leg by leg (SLSQP on the durations
+with the leg peaks as constraints, bounded work, the answer re-checked on every leg and kept
+only if cheaper): a local optimum of the constrained problem at best, not a certified one.
+See docs/routes.md.
 """
 
 from __future__ import annotations
