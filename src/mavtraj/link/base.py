@@ -9,10 +9,15 @@ from __future__ import annotations
 import enum
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from mavtraj.clock import Clock
 from mavtraj.setpoints import Setpoint
+
+if TYPE_CHECKING:
+    from mavtraj.link.params import ParamReadResult
 
 __all__ = [
     "AutopilotIdentity",
@@ -177,6 +182,15 @@ class AutopilotLink(ABC):
                 st.position_autopilot_s, st.position_local_s, st.position_ned_m, st.velocity_ned_m_s
             )
         ]
+
+    def read_params(self, names: Iterable[str], timeout_s: float | None = None) -> ParamReadResult:
+        """Read named autopilot parameters; names it lacks are reported in ``missing``.
+
+        The default (a backend without a PARAM client) reports every name missing.
+        """
+        from mavtraj.link.params import ParamReadResult
+
+        return ParamReadResult(values={}, missing=tuple(dict.fromkeys(names)))
 
     def stop_setpoints(self) -> None:  # noqa: B027 - optional hook
         """Tell the backend that the stream ended on purpose (MAVSDK: stop its own resend)."""

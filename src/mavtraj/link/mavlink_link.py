@@ -16,7 +16,7 @@ import os
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
@@ -42,6 +42,7 @@ from mavtraj.link.base import (
     PositionSample,
     VehicleState,
 )
+from mavtraj.link.params import PARAM_MESSAGE_TYPES, ParamClient, ParamEncoding, ParamReadResult
 from mavtraj.link.tlog import TlogWriter
 from mavtraj.setpoints import Setpoint, type_mask
 
@@ -224,6 +225,7 @@ class MavlinkLink(AutopilotLink):
         self._setpoints_sent = 0
         self._recv_error: BaseException | None = None
         self._positions: deque[PositionSample] = deque(maxlen=20000)
+        self._param_client: ParamClient | None = None
 
     # ------------------------------------------------------------------ transport
     @property
@@ -350,6 +352,10 @@ class MavlinkLink(AutopilotLink):
                 return
             if self._recorder is not None:
                 self._recorder.write(msg.get_msgbuf())
+            if mtype in PARAM_MESSAGE_TYPES:
+                if self._param_client is not None:
+                    self._param_client.handle(msg)  # takes only the client's own lock
+                return
             if mtype == "COMMAND_ACK":
                 self._acks[msg.command] = _Ack(msg.result, now)
                 self._cv.notify_all()
@@ -662,6 +668,37 @@ class MavlinkLink(AutopilotLink):
         )
         if result != M.MAV_RESULT_ACCEPTED:
             raise self._refusal("takeoff", result, t0)
+
+    # ------------------------------------------------------------------ parameters
+    def param_client(self) -> ParamClient:
+        """The PARAM protocol client of this link (made on first use, after identify()).
+
+        Integers are decoded bytewise on PX4 and as C casts on ArduPilot
+        (``../shared/data/conformance/README.md``).
+        """
+        ident = self._ident
+        if ident is None:
+            raise LinkError("parameters before the autopilot was identified")
+        if self._param_client is None:
+            encoding = (
+                ParamEncoding.BYTEWISE if ident.kind is AutopilotKind.PX4 else ParamEncoding.C_CAST
+            )
+
+            def send_request(name: str) -> None:
+                self._send(
+                    self._conn.mav.param_request_read_encode(
+                        ident.system_id, ident.component_id, name.encode("ascii"), -1
+                    )
+                )
+
+            self._param_client = ParamClient(
+                send_request, encoding, component_id=ident.component_id, time_source=self._mono
+            )
+        return self._param_client
+
+    def read_params(self, names: Iterable[str], timeout_s: float | None = None) -> ParamReadResult:
+        """Read named parameters (pipelined); missing names are reported, never waited on."""
+        return self.param_client().read(names, timeout_s=timeout_s)
 
     # ------------------------------------------------------------------ setpoints
     def send_setpoint(self, sp: Setpoint) -> None:
