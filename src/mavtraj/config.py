@@ -1,6 +1,8 @@
 """Vehicle profiles: TOML files in ``configs/vehicles/``, validated into frozen dataclasses.
 
-A profile has a ``[vehicle]`` table (the planner's parameters, SI units, frame-free) and an
+A profile has a ``[vehicle]`` table (the planner's parameters, SI units, frame-free), an
+optional ``[limits]`` table (planning limits the vehicle should be flown within: tilt, speeds,
+accelerations; combined with the autopilot's envelope by :mod:`mavtraj.envelope`) and an
 optional ``[mock]`` table (mock-autopilot parameters, read by ``sitl_mocks``). Unknown tables
 or keys are errors that name the key and the file.
 """
@@ -16,7 +18,14 @@ from typing import Any, Literal
 from mavtraj.errors import ConfigError
 from mavtraj.solver import AeroDrag, Vehicle
 
-__all__ = ["Frame", "VehicleProfile", "gravity_vector", "load_vehicle", "parse_vehicle"]
+__all__ = [
+    "Frame",
+    "ProfileLimits",
+    "VehicleProfile",
+    "gravity_vector",
+    "load_vehicle",
+    "parse_vehicle",
+]
 
 Frame = Literal["enu", "ned"]
 
@@ -35,7 +44,17 @@ _VEHICLE_KEYS: dict[str, tuple[type, bool, float | None, bool]] = {
     "length_m": (float, False, 0.0, False),
     "air_density_kg_m3": (float, False, 0.0, False),
 }
-_TABLES = ("vehicle", "mock")
+_TABLES = ("vehicle", "limits", "mock")
+# [limits] keys: (lower bound exclusive, upper bound exclusive or None); all optional, SI units.
+_LIMIT_KEYS: dict[str, tuple[float, float | None]] = {
+    "max_tilt_deg": (0.0, 90.0),
+    "max_horizontal_speed_m_s": (0.0, None),
+    "max_climb_speed_m_s": (0.0, None),
+    "max_descent_speed_m_s": (0.0, None),
+    "max_horizontal_accel_m_s2": (0.0, None),
+    "max_up_accel_m_s2": (0.0, None),
+    "max_down_accel_m_s2": (0.0, None),
+}
 _DRAG_MODELS = ("linear", "paper")
 
 
@@ -46,6 +65,47 @@ def gravity_vector(g_m_s2: float, frame: Frame) -> tuple[float, float, float]:
     if frame == "ned":
         return (0.0, 0.0, g_m_s2)
     raise ConfigError(f"frame must be 'enu' or 'ned', got {frame!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class ProfileLimits:
+    """The profile's ``[limits]`` table; None where the profile says nothing.
+
+    Frame-free magnitudes: "horizontal" is the plane normal to gravity, "climb"/"up" is
+    against gravity (NED -z, ENU +z), "descent"/"down" along it.
+    """
+
+    max_tilt_deg: float | None = None  # [deg] thrust axis from vertical
+    max_horizontal_speed_m_s: float | None = None  # [m/s]
+    max_climb_speed_m_s: float | None = None  # [m/s]
+    max_descent_speed_m_s: float | None = None  # [m/s]
+    max_horizontal_accel_m_s2: float | None = None  # [m/s^2]
+    max_up_accel_m_s2: float | None = None  # [m/s^2] upward acceleration (not counting gravity)
+    max_down_accel_m_s2: float | None = None  # [m/s^2] downward acceleration
+
+
+def _parse_limits(table: Any, source: str) -> ProfileLimits:
+    if not isinstance(table, dict):
+        raise ConfigError(f"{source}: [limits] must be a table, got {table!r}")
+    values: dict[str, float] = {}
+    for key, raw in table.items():
+        if key not in _LIMIT_KEYS:
+            raise ConfigError(
+                f"{source}: unknown key limits.{key} = {raw!r} "
+                f"(known: {', '.join(sorted(_LIMIT_KEYS))})"
+            )
+        if isinstance(raw, bool) or not isinstance(raw, int | float):
+            raise ConfigError(f"{source}: limits.{key} must be a number, got {raw!r}")
+        x = float(raw)
+        if not math.isfinite(x):
+            raise ConfigError(f"{source}: limits.{key} must be finite, got {x!r}")
+        lower, upper = _LIMIT_KEYS[key]
+        if x <= lower:
+            raise ConfigError(f"{source}: limits.{key} must be > {lower:g}, got {x!r}")
+        if upper is not None and x >= upper:
+            raise ConfigError(f"{source}: limits.{key} must be below {upper:g}, got {x!r}")
+        values[key] = x
+    return ProfileLimits(**values)
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,6 +126,7 @@ class VehicleProfile:
     air_density_kg_m3: float | None = None
     mock: dict[str, Any] = field(default_factory=dict)
     source: str = "<memory>"
+    limits: ProfileLimits = field(default_factory=ProfileLimits)
 
     def aero(self) -> AeroDrag | None:
         if self.drag_model != "paper":
@@ -145,10 +206,12 @@ def parse_vehicle(data: dict[str, Any], source: str = "<memory>") -> VehicleProf
         raise ConfigError(
             f"{source}: vehicle.drag_model must be 'linear' or 'paper', got {model!r}"
         )
+    limits = _parse_limits(data.get("limits", {}), source)
     profile = VehicleProfile(
         name=values.get("name", Path(source).stem),
         mock=dict(mock),
         source=source,
+        limits=limits,
         **{k: v for k, v in values.items() if k != "name"},
     )
     profile.aero()  # checks the paper model's fields

@@ -72,3 +72,42 @@ def test_unreadable_and_malformed_files(tmp_path: Path) -> None:
     bad.write_text("[vehicle\nmass_kg = 1\n")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_vehicle(bad)
+
+
+# ---------------------------------------------------------------- [limits] (planning limits)
+def test_shipped_profiles_have_planning_limits() -> None:
+    p4 = load_vehicle(ROOT / "configs" / "vehicles" / "dji_phantom4pro.toml")
+    assert p4.limits.max_tilt_deg == 25.0
+    assert p4.limits.max_climb_speed_m_s == 5.0
+    assert p4.limits.max_descent_speed_m_s == 3.0
+    assert p4.limits.max_horizontal_accel_m_s2 == 4.0
+    ff = load_vehicle(ROOT / "configs" / "vehicles" / "sikorsky_firefly.toml")
+    assert ff.limits.max_tilt_deg == 20.0
+    assert ff.limits.max_horizontal_accel_m_s2 is None  # not given: unknown, not invented
+
+
+def test_limits_table_is_optional() -> None:
+    prof = parse_vehicle({"vehicle": {"mass_kg": 1.0}})
+    assert prof.limits.max_tilt_deg is None and prof.limits.max_up_accel_m_s2 is None
+
+
+@pytest.mark.parametrize(
+    ("limits", "match"),
+    [
+        ({"max_tilt": 30}, r"unknown key limits.max_tilt = 30 \(known: "),
+        ({"max_tilt_deg": 90}, r"limits.max_tilt_deg must be below 90, got 90.0"),
+        ({"max_tilt_deg": 0}, r"limits.max_tilt_deg must be > 0, got 0.0"),
+        ({"max_climb_speed_m_s": -1}, r"limits.max_climb_speed_m_s must be > 0, got -1.0"),
+        ({"max_up_accel_m_s2": float("inf")}, r"limits.max_up_accel_m_s2 must be finite"),
+        ({"max_down_accel_m_s2": "3"}, r"limits.max_down_accel_m_s2 must be a number, got '3'"),
+        ({"max_horizontal_accel_m_s2": True}, r"max_horizontal_accel_m_s2 must be a number"),
+    ],
+)
+def test_bad_limits(limits: dict, match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        parse_vehicle({"vehicle": {"mass_kg": 1.0}, "limits": limits}, "test.toml")
+
+
+def test_limits_must_be_a_table() -> None:
+    with pytest.raises(ConfigError, match=r"test.toml: \[limits\] must be a table"):
+        parse_vehicle({"vehicle": {"mass_kg": 1.0}, "limits": 3}, "test.toml")
