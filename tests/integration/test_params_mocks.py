@@ -77,3 +77,20 @@ def test_params_before_identify_is_a_link_error() -> None:
     link = MavlinkLink("udpout:127.0.0.1:9", AutopilotKind.PX4)
     with pytest.raises(LinkError, match="before the autopilot was identified"):
         link.param_client()
+
+
+def test_envelope_read_from_the_px4_mock_tolerates_whatever_it_lacks(px4_link) -> None:  # type: ignore[no-untyped-def]
+    from mavtraj.envelope import autopilot_limits, envelope_param_names
+
+    mock, link = px4_link
+    names = envelope_param_names(AutopilotKind.PX4)
+    res = link.param_client().read(names, per_try_s=0.3, tries=2)
+    assert set(res.values) | set(res.missing) == set(names)
+    assert set(res.values).isdisjoint(res.missing)
+    env = autopilot_limits(AutopilotKind.PX4, res.values, res.missing)
+    assert env.missing == res.missing
+    # every limit that is set comes from a parameter the mock really served
+    for src in env.sources.values():
+        name = src.split(":", 1)[1]
+        assert name in res.values
+        assert res.values[name] == pytest.approx(mock.param(name))
