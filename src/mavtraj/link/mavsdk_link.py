@@ -45,6 +45,7 @@ __all__ = ["MavsdkLink", "mavsdk_url"]
 log = logging.getLogger(__name__)
 
 _POSITION_RATE_HZ = 50.0
+_ARM_RETRY_S = 0.5  # [s] between arming attempts refused for now
 
 
 def mavsdk_url(connection: str, baud: int = 57600) -> str:
@@ -290,14 +291,35 @@ class MavsdkLink(AutopilotLink):
             )
 
     def arm(self, timeout_s: float = 5.0) -> None:
-        from mavsdk.plugins.action import ActionError
+        """Arm and wait until telemetry says armed, retrying a temporary refusal.
 
-        try:
-            self._action.arm()
-        except ActionError as exc:
-            raise EngagementError(f"arming refused (MAVSDK): {exc}") from exc
+        MAVSDK reports PX4's TEMPORARILY_REJECTED (e.g. pre-arm checks not yet passed right
+        after boot) as COMMAND_DENIED, the same as DENIED (MAVSDK
+        ``src/mavsdk/plugins/action/action_impl.cpp``, ``action_result_from_command_result``).
+        So, like the pymavlink backend retries TEMPORARILY_REJECTED, COMMAND_DENIED, BUSY and
+        TIMEOUT are retried every 0.5 s until ``timeout_s``; other results end at once. A
+        blocking ``arm()`` that is under way when the time runs out is waited for.
+        """
+        from mavsdk.plugins.action import ActionError, ActionResult
+
+        retry = {ActionResult.COMMAND_DENIED, ActionResult.BUSY, ActionResult.TIMEOUT}
         deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
+        tries = 0
+        while True:
+            if self._telemetry.armed():
+                return
+            tries += 1
+            try:
+                self._action.arm()
+                break
+            except ActionError as exc:
+                if exc.result not in retry or time.monotonic() + _ARM_RETRY_S >= deadline:
+                    why = f" after {tries} tries in {timeout_s:g} s" if tries > 1 else ""
+                    raise EngagementError(f"arming refused (MAVSDK): {exc}{why}") from exc
+                log.info("arming refused (%s), retrying", exc.result.name)
+                time.sleep(_ARM_RETRY_S)
+        confirm_by = max(deadline, time.monotonic() + 1.5)  # telemetry may trail the ACK
+        while time.monotonic() < confirm_by:
             if self._telemetry.armed():
                 return
             time.sleep(0.02)
