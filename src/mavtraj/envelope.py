@@ -66,7 +66,7 @@ from typing import Any
 
 from mavtraj.config import VehicleProfile
 from mavtraj.errors import InvalidInputError
-from mavtraj.link.base import AutopilotKind
+from mavtraj.link.base import AutopilotKind, AutopilotLink
 
 __all__ = [
     "LIMIT_FIELDS",
@@ -79,6 +79,7 @@ __all__ = [
     "combine_limits",
     "envelope_param_names",
     "profile_limits",
+    "read_envelope",
     "stock_autopilot_limits",
 ]
 
@@ -303,6 +304,21 @@ def autopilot_limits(
         missing=tuple(missing),
         ignored=ignored,
     )
+
+
+def read_envelope(link: AutopilotLink, timeout_s: float | None = None) -> AutopilotEnvelope:
+    """Read the envelope parameters over ``link`` (PARAM protocol) and map them.
+
+    Never raises for missing names: they are listed in ``missing`` (a backend without a PARAM
+    client reports all of them missing, and the limits are then empty; combine with
+    :func:`stock_autopilot_limits` as ``defaults``). Undecodable answers go to ``ignored``.
+    """
+    kind = link.kind
+    res = link.read_params(envelope_param_names(kind), timeout_s)
+    env = autopilot_limits(kind, res.values, res.missing)
+    if res.undecodable:
+        env = replace(env, ignored={**env.ignored, **res.undecodable})
+    return env
 
 
 def stock_autopilot_limits(kind: AutopilotKind | str) -> AutopilotEnvelope:

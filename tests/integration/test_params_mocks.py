@@ -79,18 +79,29 @@ def test_params_before_identify_is_a_link_error() -> None:
         link.param_client()
 
 
-def test_envelope_read_from_the_px4_mock_tolerates_whatever_it_lacks(px4_link) -> None:  # type: ignore[no-untyped-def]
-    from mavtraj.envelope import autopilot_limits, envelope_param_names
+@pytest.mark.parametrize("which", ["px4", "ardupilot"])
+def test_envelope_read_from_the_mocks_tolerates_whatever_they_lack(which, request) -> None:  # type: ignore[no-untyped-def]
+    """Today's mocks serve few of the envelope parameters (their full tables are being added):
+    the read must end, list every name it did not get, and map only what was served."""
+    from mavtraj.envelope import autopilot_limits, envelope_param_names, read_envelope
 
-    mock, link = px4_link
-    names = envelope_param_names(AutopilotKind.PX4)
-    res = link.param_client().read(names, per_try_s=0.3, tries=2)
-    assert set(res.values) | set(res.missing) == set(names)
-    assert set(res.values).isdisjoint(res.missing)
-    env = autopilot_limits(AutopilotKind.PX4, res.values, res.missing)
-    assert env.missing == res.missing
-    # every limit that is set comes from a parameter the mock really served
+    mock, link = request.getfixturevalue(f"{which}_link")
+    names = envelope_param_names(link.kind)
+    env = read_envelope(link)
+    served = [n for n in names if n not in env.missing]
+    for name in served:  # what was served is what the mock holds
+        assert mock.param(name) is not None
+    again = autopilot_limits(link.kind, {n: mock.param(n) for n in served})
+    assert again.limits == env.limits
     for src in env.sources.values():
-        name = src.split(":", 1)[1]
-        assert name in res.values
-        assert res.values[name] == pytest.approx(mock.param(name))
+        assert src.split(":", 1)[1] in served
+    assert set(env.missing) <= set(names)
+    assert set(env.missing) == {n for n in names if not _serves(mock, n)}
+
+
+def _serves(mock, name: str) -> bool:  # type: ignore[no-untyped-def]
+    try:
+        mock.param(name)
+    except KeyError:
+        return False
+    return True
