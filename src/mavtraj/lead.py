@@ -24,6 +24,7 @@ Positions in any Cartesian frame (NED for MAVLink) [m], times on one clock [s].
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -36,6 +37,7 @@ from mavtraj.errors import InvalidInputError
 __all__ = [
     "MAX_LEAD_S",
     "LagEstimate",
+    "LagIdentifier",
     "LeadPolicy",
     "estimate_lag",
     "parse_lead",
@@ -252,6 +254,77 @@ def estimate_lag(
     tau_fit = float(taus[i_tau])
     rms = float(_rms_rows(p - _lowpass(_interp(tc, c, t - d), t, tau_fit, p[0])))
     return LagEstimate("ok", d, tau_fit, min(rms, best), unled, n, "")
+
+
+class LagIdentifier:
+    """Collects the first seconds of tracking and identifies the lag once (bounded memory).
+
+    Feed it the setpoints *as sent* (:meth:`add_command`) and the measured positions
+    (:meth:`add_measurement`), both on one clock [s]; positions [m] in one frame (NED). Samples
+    from ``window_s`` after the first command on are not kept (at most ``max_samples`` of
+    each). :meth:`estimate` fits delay and time constant (:func:`estimate_lag`,
+    ``fit_time_constant=True`` by default: PX4's response is first-order-like, and a pure delay
+    fitted to the first seconds alone is biased low on it). Identified against the setpoints as
+    sent, the estimate is the autopilot's own lag whatever lead was in use meanwhile.
+    """
+
+    def __init__(
+        self,
+        window_s: float = 3.0,
+        *,
+        max_samples: int = 2000,
+        fit_time_constant: bool = True,
+        max_delay_s: float = MAX_LEAD_S,
+    ) -> None:
+        if not (math.isfinite(window_s) and window_s > 0):
+            raise InvalidInputError(f"window_s must be finite and > 0, got {window_s!r}")
+        if isinstance(max_samples, bool) or not isinstance(max_samples, int) or max_samples < 3:
+            raise InvalidInputError(f"max_samples must be an integer >= 3, got {max_samples!r}")
+        self.window_s = float(window_s)
+        self.fit_time_constant = fit_time_constant
+        self.max_delay_s = max_delay_s
+        self._cmd: deque[tuple[float, float, float, float]] = deque(maxlen=max_samples)
+        self._meas: deque[tuple[float, float, float, float]] = deque(maxlen=max_samples)
+        self._t0: float | None = None
+        self._last_meas_s: float | None = None
+
+    @property
+    def full(self) -> bool:
+        """Measurements have reached the window's end: :meth:`estimate` has all it will get."""
+        return (
+            self._t0 is not None
+            and self._last_meas_s is not None
+            and self._last_meas_s >= self._t0 + self.window_s
+        )
+
+    def _keep(self, t_s: float) -> bool:
+        return self._t0 is not None and t_s <= self._t0 + self.window_s
+
+    def add_command(self, t_s: float, position_m: Sequence[float]) -> None:
+        if self._t0 is None:
+            self._t0 = float(t_s)
+        if self._keep(t_s):
+            x, y, z = (float(c) for c in position_m)
+            self._cmd.append((float(t_s), x, y, z))
+
+    def add_measurement(self, t_s: float, position_m: Sequence[float]) -> None:
+        if self._t0 is not None:
+            self._last_meas_s = float(t_s)
+        if self._keep(t_s):
+            x, y, z = (float(c) for c in position_m)
+            self._meas.append((float(t_s), x, y, z))
+
+    def estimate(self) -> LagEstimate:
+        cmd = np.array(self._cmd, dtype=np.float64).reshape(-1, 4)
+        meas = np.array(self._meas, dtype=np.float64).reshape(-1, 4)
+        return estimate_lag(
+            meas[:, 0],
+            meas[:, 1:],
+            cmd[:, 0],
+            cmd[:, 1:],
+            fit_time_constant=self.fit_time_constant,
+            max_delay_s=self.max_delay_s,
+        )
 
 
 # ---------------------------------------------------------------------- the lead policy

@@ -150,3 +150,40 @@ def test_lead_policy_resolve() -> None:
         LeadPolicy("auto", 0.3)
     with pytest.raises(InvalidInputError, match="lead mode must be"):
         LeadPolicy("sometimes")  # type: ignore[arg-type]
+
+
+# ---------------------------------------------------------------- the online identifier
+def test_identifier_keeps_only_the_window_and_identifies() -> None:
+    from mavtraj.lead import LagIdentifier
+
+    t, p, ct, cp = _response(0.3, tau_s=0.2)
+    ident = LagIdentifier(window_s=3.0, max_samples=1000)
+    for tk, pk in zip(t, p, strict=True):
+        ident.add_measurement(tk, pk)  # before any command: not kept
+    assert not ident.full
+    k = 0
+    for tc, pc in zip(ct[ct >= 0], cp[ct >= 0], strict=True):
+        ident.add_command(tc, pc)
+        while k < t.size and t[k] <= tc:
+            ident.add_measurement(t[k], p[k])
+            k += 1
+    assert ident.full
+    assert 149 <= len(ident._meas) <= 151 and 149 <= len(ident._cmd) <= 151  # 3 s at 50 Hz
+    est = ident.estimate()
+    assert est.identified
+    assert est.lead_s == pytest.approx(0.5, abs=0.05)
+
+
+def test_identifier_memory_is_bounded_and_empty_is_too_short() -> None:
+    from mavtraj.lead import LagIdentifier
+
+    ident = LagIdentifier(window_s=100.0, max_samples=10)
+    assert ident.estimate().status == "too_short"
+    for k in range(100):
+        ident.add_command(k * 0.02, (k * 0.1, 0.0, 0.0))
+        ident.add_measurement(k * 0.02, (k * 0.1, 0.0, 0.0))
+    assert len(ident._cmd) == 10 and len(ident._meas) == 10
+    with pytest.raises(InvalidInputError, match="window_s must be finite and > 0"):
+        LagIdentifier(window_s=0.0)
+    with pytest.raises(InvalidInputError, match="max_samples must be an integer >= 3"):
+        LagIdentifier(max_samples=2)
