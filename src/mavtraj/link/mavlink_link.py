@@ -697,7 +697,7 @@ class MavlinkLink(AutopilotLink):
         return self._param_client
 
     def read_params(self, names: Iterable[str], timeout_s: float | None = None) -> ParamReadResult:
-        """Read named parameters (pipelined); missing names are reported, never waited on."""
+        """Read named parameters (pipelined, 3 tries of 0.75 s a name); missing ones are listed."""
         return self.param_client().read(names, timeout_s=timeout_s)
 
     # ------------------------------------------------------------------ setpoints
