@@ -37,6 +37,7 @@ from mavtraj.frames import Geodetic, geodetic_to_ned
 __all__ = [
     "Engine",
     "EngineEvent",
+    "EnginePolicy",
     "EngineState",
     "EngineStatus",
     "FlightEnded",
@@ -261,5 +262,16 @@ class Engine(Protocol):
     def subscribe(self, callback: Callable[[EngineEvent], None]) -> Callable[[], None]:
         """Call ``callback`` for every event; returns the unsubscribe function."""
 
+    def set_policy(self, policy: EnginePolicy) -> None:
+        """Replace the arming policy and the geofence (for the next requests and checks)."""
+
     def shutdown(self, timeout_s: float) -> None:
         """Stop: a flight in progress is ended with a hold / hand-over, then the link closes."""
+
+
+@dataclass(frozen=True, slots=True)
+class EnginePolicy:
+    """What the operator's configuration allows; replaceable at run time (SIGHUP)."""
+
+    allow_arm: bool = False  # arm only when a request asks AND this is true
+    fence: Any = None  # a mavtraj.daemon.geofence.Geofence, or None (no fence)

@@ -140,11 +140,21 @@ class Geofence:
                 return FenceViolation(FenceReason.OUTSIDE_RADIUS, r, self.radius_m, pos)
         elif self.shape == "box":
             for value, lo, hi, r_lo, r_hi in (
-                (n, self.north_min_m, self.north_max_m, FenceReason.NORTH_BELOW_MIN,
-                 FenceReason.NORTH_ABOVE_MAX),
-                (e, self.east_min_m, self.east_max_m, FenceReason.EAST_BELOW_MIN,
-                 FenceReason.EAST_ABOVE_MAX),
-            ):  # fmt: skip
+                (
+                    n,
+                    self.north_min_m,
+                    self.north_max_m,
+                    FenceReason.NORTH_BELOW_MIN,
+                    FenceReason.NORTH_ABOVE_MAX,
+                ),
+                (
+                    e,
+                    self.east_min_m,
+                    self.east_max_m,
+                    FenceReason.EAST_BELOW_MIN,
+                    FenceReason.EAST_ABOVE_MAX,
+                ),
+            ):
                 if value < lo:
                     return FenceViolation(r_lo, value, lo, pos)
                 if value > hi:
