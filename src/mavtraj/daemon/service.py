@@ -110,11 +110,13 @@ class Service:
         overrides: dict[str, Any],
         engine_factory: Callable[[DaemonConfig], Engine],
         notifier: Notifier | None = None,
+        configure_logging: bool = True,
     ) -> None:
         self.config_path = config_path
         self.overrides = overrides
         self.cfg = apply_overrides(load_config(config_path), **overrides)
         self.engine_factory = engine_factory
+        self.configure_logging = configure_logging  # False: leave the root logger alone (tests)
         self.notifier = notifier if notifier is not None else Notifier()
         self._stop = threading.Event()
         self._reload = threading.Event()
@@ -140,7 +142,8 @@ class Service:
         signal.signal(signal.SIGHUP, self._on_hup)
 
     def run(self) -> int:
-        setup_logging(self.cfg.logging)
+        if self.configure_logging:
+            setup_logging(self.cfg.logging)
         engine = self.engine_factory(self.cfg)
         self.engine = engine
         server = _server_for(self.cfg, engine)
@@ -197,7 +200,8 @@ class Service:
             flight=dataclasses.replace(old.flight, allow_arm=new.flight.allow_arm),
         )
         self.cfg = applied
-        setup_logging(applied.logging)
+        if self.configure_logging:
+            setup_logging(applied.logging)
         if self.engine is not None:
             self.engine.set_policy(
                 EnginePolicy(allow_arm=applied.flight.allow_arm, fence=applied.geofence)
