@@ -77,7 +77,9 @@ def setup_logging(cfg: LoggingConfig, stream: Any = None) -> None:
     root.setLevel(_LEVELS[cfg.level])
 
 
-def _server_for(cfg: DaemonConfig, engine: Engine) -> ControlServer:
+def _server_for(
+    cfg: DaemonConfig, engine: Engine, extra_status: Callable[[], dict[str, Any]]
+) -> ControlServer:
     ctl = cfg.control
     tcp = (ctl.tcp.bind, ctl.tcp.port) if ctl.tcp.enabled else None
     token = (
@@ -97,6 +99,7 @@ def _server_for(cfg: DaemonConfig, engine: Engine) -> ControlServer:
         fence=cfg.geofence,
         tcp=tcp,
         token=token,
+        extra_status=extra_status,
     )
 
 
@@ -122,6 +125,18 @@ class Service:
         self._reload = threading.Event()
         self.engine: Engine | None = None
         self.server: ControlServer | None = None
+        self.reloads = 0  # successful SIGHUP reloads
+        self.reload_error: str | None = None  # the last failed reload's error (None: none)
+
+    def _status(self) -> dict[str, Any]:
+        return {
+            "daemon": {
+                "config": str(self.config_path),
+                "reloads": self.reloads,
+                "last_reload_error": self.reload_error,
+                "allow_arm": self.cfg.flight.allow_arm,
+            }
+        }
 
     # signals (the handlers only set flags; the main loop acts)
     def _on_term(self, signum: int, frame: FrameType | None) -> None:
@@ -146,7 +161,7 @@ class Service:
             setup_logging(self.cfg.logging)
         engine = self.engine_factory(self.cfg)
         self.engine = engine
-        server = _server_for(self.cfg, engine)
+        server = _server_for(self.cfg, engine, self._status)
         server.start()  # refuses when a live daemon holds the socket: nothing started yet
         self.server = server
         try:
@@ -183,6 +198,7 @@ class Service:
         try:
             new = apply_overrides(load_config(self.config_path), **self.overrides)
         except MavtrajError as exc:
+            self.reload_error = str(exc)
             log.error("reload: %s; keeping the running configuration", exc)
             self.notifier.ready("reload failed; running config kept")
             return False
@@ -200,6 +216,8 @@ class Service:
             flight=dataclasses.replace(old.flight, allow_arm=new.flight.allow_arm),
         )
         self.cfg = applied
+        self.reloads += 1
+        self.reload_error = None
         if self.configure_logging:
             setup_logging(applied.logging)
         if self.engine is not None:
