@@ -20,11 +20,13 @@ PROFILE = REPO / "configs" / "vehicles" / "dji_phantom4pro.toml"
 START_TIMEOUT_S = 60.0  # a generous upper bound for a loaded machine (not a timing assertion)
 
 
-def write_config(path: Path, socket_path: Path, connect: str, **extra: str) -> Path:
+def write_config(
+    path: Path, socket_path: Path, connect: str, autopilot: str = "px4", **extra: str
+) -> Path:
     """A daemon config: the shipped defaults, a test socket and link, plus ``extra`` tables
     given as TOML text by table name."""
     tables: dict[str, str] = {
-        "link": f'connect = "{connect}"\nautopilot = "px4"\n',
+        "link": f'connect = "{connect}"\nautopilot = "{autopilot}"\n',
         "control": f'socket = "{socket_path}"\n',
         "reconnect": "initial_s = 0.2\nmax_s = 1.0\n",
     }

@@ -1,0 +1,101 @@
+"""The daemon's flight requests on the mocks (real `mavtraj daemon` processes, real loopback
+MAVLink): a waypoint list on ArduPilot; on PX4 a hold request mid-flight, then SIGTERM
+mid-flight, each leaving the vehicle holding. Timing on the mocks' clock; waits are generous
+upper bounds, never assertions. max_tilt_deg = 30 as in the flight tests (see test_daemon_e2e).
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import tempfile
+from pathlib import Path
+
+import pytest
+
+from mavtraj.daemon.client import ControlClient
+from sitl_mocks import ArduPilotMock, MockOptions, Px4Mock
+from tests.integration.daemon_support import PROFILE, daemon, write_config
+from tests.integration.test_fly_support import FINAL_POSITION_M, SPEEDUP
+
+FLIGHT = f'vehicle = "{PROFILE}"\nallow_arm = true\nmax_tilt_deg = 30.0\n'
+
+
+@pytest.fixture
+def d():
+    with tempfile.TemporaryDirectory(prefix="mt", dir="/tmp") as tmp:
+        yield Path(tmp)
+
+
+def _until(client: ControlClient, pred):
+    for ev in client.events():
+        if pred(ev):
+            return ev
+    raise AssertionError("event stream ended")  # pragma: no cover
+
+
+def test_waypoints_in_order_on_the_ardupilot_mock(d):
+    sock = d / "ctl.sock"
+    wps = [[3.0, 0.0, -3.0], [3.0, 3.0, -4.0], [0.0, 2.0, -3.0]]
+    with ArduPilotMock(options=MockOptions(vehicle_toml=str(PROFILE), speedup=SPEEDUP)) as mock:
+        cfg = write_config(d / "daemon.toml", sock, f"tcp:127.0.0.1:{mock.port}", "ardupilot",
+                           flight=FLIGHT)  # fmt: skip
+        with daemon(cfg, sock) as proc:
+            proc.wait_state(sock, "idle")
+            with ControlClient(sock, timeout_s=None) as c:
+                c.request("subscribe")
+                r = c.request("goto", arm=True, goals=[{"ned": w, "hold_s": 0.5} for w in wps])
+                plan = r["plan_id"]
+                reached = []
+
+                def watch(ev):
+                    if ev.get("plan_id") != plan:
+                        return False
+                    if ev["event"] == "state" and ev["state"] == "handing_over":
+                        reached.append(mock.truth().position_ned_m)
+                    return ev["event"] == "flight_ended"
+
+                end = _until(c, watch)
+            assert end["status"] == "ok", end
+            assert end["exit_code"] == 0
+            assert (end["goals_done"], end["goals_total"]) == (3, 3)
+            assert end["summary"]["final_position_error_m"] <= FINAL_POSITION_M
+            # each goal was flown in order: at each hand-over the vehicle was at that goal
+            assert len(reached) == 3
+            for p, w in zip(reached, wps, strict=True):
+                assert math.dist(p, w) < 0.5, (p, w)
+            truth = mock.truth()
+            assert truth.armed and truth.mode == "GUIDED"  # ArduPilot holds the last target
+            rc, err = proc.terminate()
+        assert rc == 0 and "Traceback" not in err
+
+
+def test_hold_request_then_sigterm_mid_flight_leave_px4_holding(d):
+    sock = d / "ctl.sock"
+    with Px4Mock(options=MockOptions(vehicle_toml=str(PROFILE), speedup=SPEEDUP)) as mock:
+        cfg = write_config(d / "daemon.toml", sock, f"udpout:127.0.0.1:{mock.port}",
+                           flight=FLIGHT)  # fmt: skip
+        with daemon(cfg, sock) as proc:
+            proc.wait_state(sock, "idle")
+            with ControlClient(sock, timeout_s=None) as c:
+                c.request("subscribe")
+                plan = c.request("goto", arm=True, goals=[{"ned": [30.0, 0.0, -3.0]}])["plan_id"]
+                _until(c, lambda e: e.get("plan_id") == plan and e.get("state") == "flying")
+                with ControlClient(sock) as other:  # a second client asks for the hold
+                    assert other.request("hold") == {"accepted": "hold"}
+                end = _until(c, lambda e: e["event"] == "flight_ended")
+                assert end["plan_id"] == plan
+                assert end["status"] == "held" and end["exit_code"] == 130
+                truth = mock.truth()
+                assert truth.mode == "HOLD" and truth.armed
+                assert truth.position_ned_m[0] < 25.0  # stopped well short of the goal
+
+                # a new goal from the air (no take-off), then SIGTERM while it flies
+                plan2 = c.request("goto", goals=[{"ned": [0.0, 0.0, -3.0]}])["plan_id"]
+                _until(c, lambda e: e.get("plan_id") == plan2 and e.get("state") == "flying")
+                rc, err = proc.terminate(signal.SIGTERM)
+        assert rc == 0, err
+        assert "Traceback" not in err
+        truth = mock.truth()
+        assert truth.mode == "HOLD" and truth.armed  # handed over, holding in the air
+        assert truth.position_ned_m[2] < -1.0
