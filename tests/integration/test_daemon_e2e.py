@@ -74,6 +74,7 @@ def test_goto_arm_wait_json_reaches_the_goal_on_the_px4_mock(d, capsys):
             assert st["state"] == "idle"
             assert st["last_result"]["status"] == "ok"
             assert st["last_result"]["goals_done"] == 1
+            assert st["last_result"]["summary"]["replans"] == s["replans"]
             assert st["control"]["dropped_slow"] == 0
 
             assert main(["status", "--json", "--socket", str(sock)]) == 0

@@ -94,6 +94,9 @@ def test_hold_request_then_sigterm_mid_flight_leave_px4_holding(d):
                 plan2 = c.request("goto", goals=[{"ned": [0.0, 0.0, -3.0]}])["plan_id"]
                 _until(c, lambda e: e.get("plan_id") == plan2 and e.get("state") == "flying")
                 rc, err = proc.terminate(signal.SIGTERM)
+                # the waiting client still got the flight's end before the daemon closed
+                end = _until(c, lambda e: e["event"] == "flight_ended")
+                assert (end["plan_id"], end["status"]) == (plan2, "shutdown")
         assert rc == 0, err
         assert "Traceback" not in err
         truth = mock.truth()

@@ -576,6 +576,7 @@ class FlyAdapterEngine:
                 k: getattr(ev, k)
                 for k in ("plan_id", "goals_done", "goals_total", "status", "exit_code", "message")
             }
+            self._last_result["summary"] = summary  # replans, setpoint timing, errors
         log.info("plan %d ended: %s (%d/%d goals)", job.plan_id, status, done, len(job.goals))
         self._emit(ev)
 

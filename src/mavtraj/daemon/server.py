@@ -49,6 +49,7 @@ log = logging.getLogger(__name__)
 _SUN_PATH_MAX = 107  # sockaddr_un.sun_path is 108 bytes with the terminating NUL (Linux)
 _POLL_S = 0.25  # how often blocked threads look at the stop flag
 SEND_TIMEOUT_S = 5.0  # a client that accepts no bytes for this long is dropped
+FLUSH_TIMEOUT_S = 1.0  # on stop, each client's queued lines get this long to go out
 _CLOSE = object()  # writer sentinel: flush what is queued, then close
 
 
@@ -264,10 +265,14 @@ class ControlServer:
         self._listeners.clear()
         with self._lock:
             clients = list(self._clients)
+        for c in clients:  # flush what is queued (e.g. the final flight_ended), then close
+            try:
+                c.queue.put_nowait(_CLOSE)
+            except queue.Full:
+                c.close()
         for c in clients:
+            c.writer.join(FLUSH_TIMEOUT_S)
             c.close()
-        for c in clients:
-            c.writer.join(1.0)
             c.reader.join(1.0)
         self._remove_socket_file()
         if self._lockfile is not None:
