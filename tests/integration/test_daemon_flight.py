@@ -1,21 +1,26 @@
 """The daemon's flight requests on the mocks (real `mavtraj daemon` processes, real loopback
-MAVLink): a waypoint list on ArduPilot; on PX4 a hold request mid-flight, then SIGTERM
-mid-flight, each leaving the vehicle holding. Timing on the mocks' clock; waits are generous
-upper bounds, never assertions. max_tilt_deg = 30 as in the flight tests (see test_daemon_e2e).
+MAVLink): a waypoint list on ArduPilot, unaffected by bad clients meanwhile; on PX4 a hold
+request mid-flight, then SIGTERM mid-flight, each leaving the vehicle holding. Timing on the
+mocks' clock; waits are generous upper bounds, never assertions. max_tilt_deg = 30 as in the
+flight tests (see test_daemon_e2e).
 """
 
 from __future__ import annotations
 
+import contextlib
+import json
 import math
 import signal
+import socket
 import tempfile
+import threading
 from pathlib import Path
 
 import pytest
 
 from mavtraj.daemon.client import ControlClient
 from sitl_mocks import ArduPilotMock, MockOptions, Px4Mock
-from tests.integration.daemon_support import PROFILE, daemon, write_config
+from tests.integration.daemon_support import PROFILE, daemon, request, write_config
 from tests.integration.test_fly_support import FINAL_POSITION_M, SPEEDUP
 
 FLIGHT = f'vehicle = "{PROFILE}"\nallow_arm = true\nmax_tilt_deg = 30.0\n'
@@ -34,6 +39,36 @@ def _until(client: ControlClient, pred):
     raise AssertionError("event stream ended")  # pragma: no cover
 
 
+def _abuse(sock: Path) -> None:
+    """Malformed JSON, an unknown command, NaN, a short vector, a 10 MB line, and a
+    subscriber that never reads."""
+    mute = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    mute.connect(str(sock))
+    mute.sendall(b'{"id": 1, "cmd": "subscribe"}\n')  # and never reads
+    for line in (b"{oops", b'{"id": 2, "cmd": "selfdestruct"}',
+                 b'{"id": 3, "cmd": "goto", "goals": [{"ned": [1, NaN, -2]}]}',
+                 b'{"id": 4, "cmd": "goto", "goals": [{"ned": [1, 2]}]}'):  # fmt: skip
+        reply = _raw(sock, line)
+        assert reply["ok"] is False, reply
+    big = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    big.connect(str(sock))
+    with contextlib.suppress(OSError):
+        big.sendall(b'{"id": 5, "cmd": "status", "x": "' + b"x" * 10_000_000 + b'"}\n')
+    big.close()
+    mute.close()
+
+
+def _raw(sock: Path, line: bytes) -> dict:
+    s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    s.settimeout(30)
+    s.connect(str(sock))
+    s.sendall(line + b"\n")
+    with s.makefile("rb") as f:
+        out = json.loads(f.readline())
+    s.close()
+    return out
+
+
 def test_waypoints_in_order_on_the_ardupilot_mock(d):
     sock = d / "ctl.sock"
     wps = [[3.0, 0.0, -3.0], [3.0, 3.0, -4.0], [0.0, 2.0, -3.0]]
@@ -46,6 +81,8 @@ def test_waypoints_in_order_on_the_ardupilot_mock(d):
                 c.request("subscribe")
                 r = c.request("goto", arm=True, goals=[{"ned": w, "hold_s": 0.5} for w in wps])
                 plan = r["plan_id"]
+                abuse = threading.Thread(target=_abuse, args=(sock,), daemon=True)
+                abuse.start()  # bad clients while the plan flies
                 reached = []
 
                 def watch(ev):
@@ -56,7 +93,11 @@ def test_waypoints_in_order_on_the_ardupilot_mock(d):
                     return ev["event"] == "flight_ended"
 
                 end = _until(c, watch)
-            assert end["status"] == "ok", end
+            abuse.join(60)
+            st = request(sock, "status")["result"]["control"]
+            assert st["dropped_oversize"] == 1
+            assert st["errors"] >= 4
+            assert end["status"] == "ok", end  # the flight was unaffected
             assert end["exit_code"] == 0
             assert (end["goals_done"], end["goals_total"]) == (3, 3)
             assert end["summary"]["final_position_error_m"] <= FINAL_POSITION_M
