@@ -592,6 +592,9 @@ class FlyAdapterEngine:
             self._set_state(state, f"phase {name}")
 
     def _do_land(self) -> None:
+        if not self._link.inner.state().armed:
+            self._set_state(EngineState.IDLE, "land request: disarmed already, nothing to do")
+            return
         self._set_state(EngineState.LANDING, "land request")
         try:
             self._link.inner.set_mode(FlightMode.LAND, COMMAND_TIMEOUT_S)

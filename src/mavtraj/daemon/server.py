@@ -80,6 +80,7 @@ class _Client:
         self.queue: queue.Queue[Any] = queue.Queue(maxsize=server.limits.client_queue)
         self.subscribed = False
         self.closed = threading.Event()
+        self._close_lock = threading.Lock()
         self.reader = threading.Thread(target=self._read_loop, name=f"mavtraj-ctl-r{self.id}")
         self.writer = threading.Thread(target=self._write_loop, name=f"mavtraj-ctl-w{self.id}")
         self.reader.daemon = self.writer.daemon = True
@@ -95,16 +96,19 @@ class _Client:
         try:
             self.queue.put_nowait(payload)
         except queue.Full:
-            self.server._count("dropped_slow")
-            log.warning("control client %d is not reading: dropped", self.id)
-            self.close()
+            self.close("dropped_slow", "is not reading (its queue is full)")
             return False
         return True
 
-    def close(self) -> None:
-        if self.closed.is_set():
-            return
-        self.closed.set()
+    def close(self, counter: str | None = None, why: str = "") -> None:
+        """Close once; the first close of a dropped client counts it under ``counter``."""
+        with self._close_lock:
+            if self.closed.is_set():
+                return
+            self.closed.set()
+        if counter is not None:
+            self.server._count(counter)
+            log.warning("control client %d %s: dropped", self.id, why)
         with contextlib.suppress(OSError):
             self.sock.shutdown(socket.SHUT_RDWR)
         self.server._forget(self)
@@ -121,12 +125,7 @@ class _Client:
                 try:
                     self.sock.sendall(item)
                 except TimeoutError:
-                    self.server._count("dropped_slow")
-                    log.warning(
-                        "control client %d accepted no data for %g s: dropped",
-                        self.id,
-                        SEND_TIMEOUT_S,
-                    )
+                    self.close("dropped_slow", f"accepted no data for {SEND_TIMEOUT_S:g} s")
                     break
                 except OSError:
                     break
@@ -167,6 +166,9 @@ class _Client:
                     self.queue.put_nowait(_CLOSE)
 
     def _oversize(self, n: int) -> None:
+        with self._close_lock:
+            if self.closed.is_set():
+                return
         self.server._count("dropped_oversize")
         log.warning("control client %d sent a line over %d bytes: dropped", self.id, n)
         msg = protocol.error_reply(
