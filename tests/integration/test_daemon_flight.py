@@ -107,6 +107,15 @@ def test_waypoints_in_order_on_the_ardupilot_mock(d):
                 assert math.dist(p, w) < 0.5, (p, w)
             truth = mock.truth()
             assert truth.armed and truth.mode == "GUIDED"  # ArduPilot holds the last target
+
+            with ControlClient(sock, timeout_s=None) as c:  # then land
+                c.request("subscribe")
+                assert c.request("land") == {"accepted": "land"}
+                _until(c, lambda e: e.get("state") == "landing")
+                _until(c, lambda e: e.get("state") == "idle" and e.get("reason") == "landed")
+            truth = mock.truth()
+            assert truth.mode == "LAND"
+            assert truth.position_ned_m[2] > -0.3  # on the ground
             rc, err = proc.terminate()
         assert rc == 0 and "Traceback" not in err
 
