@@ -45,9 +45,12 @@ def _abuse(sock: Path) -> None:
     mute = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     mute.connect(str(sock))
     mute.sendall(b'{"id": 1, "cmd": "subscribe"}\n')  # and never reads
-    for line in (b"{oops", b'{"id": 2, "cmd": "selfdestruct"}',
-                 b'{"id": 3, "cmd": "goto", "goals": [{"ned": [1, NaN, -2]}]}',
-                 b'{"id": 4, "cmd": "goto", "goals": [{"ned": [1, 2]}]}'):  # fmt: skip
+    for line in (
+        b"{oops",
+        b'{"id": 2, "cmd": "selfdestruct"}',
+        b'{"id": 3, "cmd": "goto", "goals": [{"ned": [1, NaN, -2]}]}',
+        b'{"id": 4, "cmd": "goto", "goals": [{"ned": [1, 2]}]}',
+    ):
         reply = _raw(sock, line)
         assert reply["ok"] is False, reply
     big = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
@@ -73,8 +76,9 @@ def test_waypoints_in_order_on_the_ardupilot_mock(d):
     sock = d / "ctl.sock"
     wps = [[3.0, 0.0, -3.0], [3.0, 3.0, -4.0], [0.0, 2.0, -3.0]]
     with ArduPilotMock(options=MockOptions(vehicle_toml=str(PROFILE), speedup=SPEEDUP)) as mock:
-        cfg = write_config(d / "daemon.toml", sock, f"tcp:127.0.0.1:{mock.port}", "ardupilot",
-                           flight=FLIGHT)  # fmt: skip
+        cfg = write_config(
+            d / "daemon.toml", sock, f"tcp:127.0.0.1:{mock.port}", "ardupilot", flight=FLIGHT
+        )
         with daemon(cfg, sock) as proc:
             proc.wait_state(sock, "idle")
             with ControlClient(sock, timeout_s=None) as c:
@@ -123,8 +127,7 @@ def test_waypoints_in_order_on_the_ardupilot_mock(d):
 def test_hold_request_then_sigterm_mid_flight_leave_px4_holding(d):
     sock = d / "ctl.sock"
     with Px4Mock(options=MockOptions(vehicle_toml=str(PROFILE), speedup=SPEEDUP)) as mock:
-        cfg = write_config(d / "daemon.toml", sock, f"udpout:127.0.0.1:{mock.port}",
-                           flight=FLIGHT)  # fmt: skip
+        cfg = write_config(d / "daemon.toml", sock, f"udpout:127.0.0.1:{mock.port}", flight=FLIGHT)
         with daemon(cfg, sock) as proc:
             proc.wait_state(sock, "idle")
             with ControlClient(sock, timeout_s=None) as c:
@@ -152,3 +155,32 @@ def test_hold_request_then_sigterm_mid_flight_leave_px4_holding(d):
         truth = mock.truth()
         assert truth.mode == "HOLD" and truth.armed  # handed over, holding in the air
         assert truth.position_ned_m[2] < -1.0
+
+
+def test_a_geofence_breach_in_flight_stops_the_flight_and_px4_holds(d):
+    """The estimate jumps 12 m north mid-flight (an estimator reset), outside a 10 m fence."""
+    sock = d / "ctl.sock"
+    with Px4Mock(options=MockOptions(vehicle_toml=str(PROFILE), speedup=SPEEDUP)) as mock:
+        cfg = write_config(
+            d / "daemon.toml",
+            sock,
+            f"udpout:127.0.0.1:{mock.port}",
+            flight=FLIGHT,
+            geofence="radius_m = 10.0\nceiling_m = 20.0\n",
+        )
+        with daemon(cfg, sock) as proc:
+            proc.wait_state(sock, "idle")
+            with ControlClient(sock, timeout_s=None) as c:
+                c.request("subscribe")
+                plan = c.request("goto", arm=True, goals=[{"ned": [5.0, 0.0, -3.0]}])["plan_id"]
+                _until(c, lambda e: e.get("plan_id") == plan and e.get("state") == "flying")
+                mock.inject("position_jump", offset_ned_m=(12.0, 0.0, 0.0))
+                end = _until(c, lambda e: e["event"] == "flight_ended")
+            assert end["plan_id"] == plan
+            assert end["status"] == "geofence_breach", end
+            assert end["exit_code"] == 6
+            assert end["summary"]["status"] == "geofence_breach"
+            truth = mock.truth()
+            assert truth.mode == "HOLD" and truth.armed
+            rc, err = proc.terminate()
+        assert rc == 0 and "geofence outside_radius" in err
