@@ -93,13 +93,16 @@ def test_service_runs_notifies_reloads_and_stops(tmpdir_short):
         cfg,
         {},
         factory,
-        Notifier({"NOTIFY_SOCKET": str(tmpdir_short / "n")}),
+        Notifier({"NOTIFY_SOCKET": str(tmpdir_short / "n"), "WATCHDOG_USEC": "200000"}),
         configure_logging=False,
     )
     rc: list[int] = []
     th = threading.Thread(target=lambda: rc.append(svc.run()), daemon=True)
     th.start()
     assert notify.recv(4096).startswith(b"READY=1")
+    seen = {notify.recv(4096) for _ in range(3)}
+    assert b"WATCHDOG=1" in seen  # pinged at WatchdogSec / 2 while healthy
+    assert b"STATUS=idle; control socket " + str(sock_path).encode() in seen
     (eng,) = engines
     assert "start" in eng.calls
     c = Conn(sock_path)

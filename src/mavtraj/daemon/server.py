@@ -288,6 +288,10 @@ class ControlServer:
     def __exit__(self, *exc: object) -> None:
         self.stop()
 
+    def healthy(self) -> bool:
+        """Every accept loop is running (for the service's systemd watchdog)."""
+        return bool(self._threads) and all(th.is_alive() for th in self._threads)
+
     @property
     def client_count(self) -> int:
         with self._lock:

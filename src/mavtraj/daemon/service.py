@@ -175,9 +175,19 @@ class Service:
             )
             wd = self.notifier.watchdog_s
             period = min(0.5, wd / 2.0) if wd is not None else 0.5
+            shown = ""
             while not self._stop.wait(period):
+                # A deadlocked engine blocks status() here, and so stops the WATCHDOG=1 pings:
+                # systemd then restarts the daemon. Dead server threads stop them too.
+                state = engine.status().state.value
                 if wd is not None:
-                    self.notifier.watchdog()
+                    if server.healthy():
+                        self.notifier.watchdog()
+                    else:
+                        log.error("control server threads died: not petting the watchdog")
+                if state != shown and self.notifier.enabled:
+                    self.notifier.status(f"{state}; control socket {self.cfg.control.socket}")
+                    shown = state
                 if self._reload.is_set():
                     self._reload.clear()
                     self.reload()
