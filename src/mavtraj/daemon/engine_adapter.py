@@ -546,7 +546,9 @@ class FlyAdapterEngine:
             self._link.arm_for(threading.get_ident())
             self._set_state(EngineState.ENGAGING, "goal")
             try:
-                result = fly(self._link, self._options(goal, job.arm), on_phase=self._on_phase)
+                with self._lock:  # the policy now: a reload may have withdrawn allow_arm
+                    arm = job.arm and self._policy.allow_arm
+                result = fly(self._link, self._options(goal, arm), on_phase=self._on_phase)
             except EngagementError as exc:
                 status, code, message = "refused", EXIT_REFUSED, f"engagement refused: {exc}"
                 break
