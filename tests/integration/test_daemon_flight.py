@@ -158,7 +158,10 @@ def test_hold_request_then_sigterm_mid_flight_leave_px4_holding(d):
 
 
 def test_a_geofence_breach_in_flight_stops_the_flight_and_px4_holds(d):
-    """The estimate jumps 12 m north mid-flight (an estimator reset), outside a 10 m fence."""
+    """The estimate jumps 9 m north as the plan starts (an estimator reset), outside a 6 m
+    fence. 9 m is below fly()'s own hold threshold (10 m deviation): fly() replans, and it is
+    the breach that ends the flight (3 m back inside take ~1 s of sim time; the daemon checks
+    every 0.1 s)."""
     sock = d / "ctl.sock"
     with Px4Mock(options=MockOptions(vehicle_toml=str(PROFILE), speedup=SPEEDUP)) as mock:
         cfg = write_config(
@@ -166,15 +169,15 @@ def test_a_geofence_breach_in_flight_stops_the_flight_and_px4_holds(d):
             sock,
             f"udpout:127.0.0.1:{mock.port}",
             flight=FLIGHT,
-            geofence="radius_m = 10.0\nceiling_m = 20.0\n",
+            geofence="radius_m = 6.0\nceiling_m = 20.0\n",
         )
         with daemon(cfg, sock) as proc:
             proc.wait_state(sock, "idle")
             with ControlClient(sock, timeout_s=None) as c:
                 c.request("subscribe")
-                plan = c.request("goto", arm=True, goals=[{"ned": [5.0, 0.0, -3.0]}])["plan_id"]
+                plan = c.request("goto", arm=True, goals=[{"ned": [4.0, 0.0, -3.0]}])["plan_id"]
                 _until(c, lambda e: e.get("plan_id") == plan and e.get("state") == "flying")
-                mock.inject("position_jump", offset_ned_m=(12.0, 0.0, 0.0))
+                mock.inject("position_jump", offset_ned_m=(9.0, 0.0, 0.0))
                 end = _until(c, lambda e: e["event"] == "flight_ended")
             assert end["plan_id"] == plan
             assert end["status"] == "geofence_breach", end
