@@ -113,3 +113,31 @@ def test_no_daemon_is_exit_4_without_a_traceback(tmp_path, capsys):
         assert "no mavtraj daemon on" in err and "Traceback" not in err
     assert main(["goto", "1,2", "--socket", sock]) == 2  # bad input first, no connection
     assert "expected 3 numbers" in capsys.readouterr().err
+
+
+def test_status_watch_streams_events_until_the_daemon_goes(capsys):
+    with tempfile.TemporaryDirectory(prefix="mt", dir="/tmp") as tmp:
+        eng = FakeEngine()
+        srv = ControlServer(eng, Path(tmp) / "c.sock")
+        srv.start()
+        rc: list[int] = []
+        th = threading.Thread(
+            target=lambda: rc.append(
+                main(["status", "--watch", "--json", "--socket", str(srv.path)])
+            ),
+            daemon=True,
+        )
+        th.start()
+        while not eng.subs or srv.counters["requests"] < 2:  # status, then subscribe
+            threading.Event().wait(0.01)
+        eng.emit(StateChanged(EngineState.FLYING, 4, 0, "goal"))
+        eng.emit(FlightEnded(4, 1, 1, "ok", 0, "done", {}))
+        while srv.counters["events"] < 2:
+            threading.Event().wait(0.01)
+        srv.stop()
+        th.join(30)
+    assert rc == [4]  # the daemon went away: exit 4, no traceback
+    lines = capsys.readouterr().out.splitlines()
+    assert json.loads(lines[0])["state"] == "idle"
+    evs = [json.loads(x) for x in lines[1:]]
+    assert [e["event"] for e in evs] == ["state", "flight_ended"]
