@@ -187,3 +187,22 @@ def test_a_geofence_breach_in_flight_stops_the_flight_and_px4_holds(d):
             assert truth.mode == "HOLD" and truth.armed
             rc, err = proc.terminate()
         assert rc == 0 and "geofence outside_radius" in err
+
+
+def test_a_silent_autopilot_between_flights_is_waited_for(d):
+    """Link cut while idle (10 s of sim time: 5 s of wall time at 2x, beyond the 3 s heartbeat
+    timeout): goals are refused while it lasts; the daemon is idle again once it ends."""
+    sock = d / "ctl.sock"
+    with Px4Mock(options=MockOptions(vehicle_toml=str(PROFILE), speedup=SPEEDUP)) as mock:
+        cfg = write_config(d / "daemon.toml", sock, f"udpout:127.0.0.1:{mock.port}", flight=FLIGHT)
+        with daemon(cfg, sock) as proc:
+            proc.wait_state(sock, "idle")
+            mock.inject("link_cut", duration_s=10.0)
+            st = proc.wait_state(sock, "waiting_for_autopilot")
+            assert st["link"]["heartbeat_age_s"] > 3.0
+            r = request(sock, "goto", arm=True, goals=[{"ned": [1.0, 0.0, -2.0]}])
+            assert r["error"]["code"] == "not_ready"
+            st = proc.wait_state(sock, "idle")
+            assert st["link"]["heartbeat_age_s"] < 3.0
+            rc, err = proc.terminate()
+        assert rc == 0 and "autopilot heartbeat lost" in err and "autopilot heard again" in err

@@ -18,7 +18,10 @@ What that costs until then (also reported in ``status.notes``):
   (the first from the vehicle, or its take-off point) before flying; ``fly()`` replans from
   the measured state, so its plan differs slightly from the checked one (the in-flight breach
   check covers the difference);
-- no reconnect after link loss, no MAVLink signing, component id 191 only (the link rework),
+- link loss: in flight, fly()'s watchdog stops streaming and the flight ends; between flights
+  a silent autopilot puts the engine back to ``waiting_for_autopilot`` (goals refused) until
+  it is heard again (a UDP link recovers by itself; a dropped TCP connection is not reopened);
+- no MAVLink signing, component id 191 only (the link rework),
   one tlog per daemon run with ``--record`` rather than one per flight.
 """
 
@@ -71,6 +74,7 @@ from mavtraj.link.base import (
     VehicleState,
 )
 from mavtraj.setpoints import Setpoint
+from mavtraj.watchdog import WatchdogLimits
 
 __all__ = ["FlyAdapterEngine"]
 
@@ -83,7 +87,8 @@ NOTES = (
     "engine: temporary adapter over mavtraj.fly.fly() (issue 9 item 1 replaces it)",
     "each goal is a separate engagement: PX4 goes to Hold between goals",
     "hold/cancel/land/new goto stop a flight via fly()'s Ctrl-C hand-over",
-    "no reconnect after link loss; no MAVLink signing",
+    "link loss: in flight fly() stops streaming; between flights the daemon waits for the "
+    "autopilot (a UDP link recovers; a TCP link is not reopened); no MAVLink signing",
 )
 
 # `mavtraj fly`'s summary keys, all unknown (strict JSON: null), for a flight that never began.
@@ -260,6 +265,7 @@ class FlyAdapterEngine:
         self._land_requested = False
         self._stop = threading.Event()
         self._ident: AutopilotIdentity | None = None
+        self._ready_once = False  # the first connection completed (then the monitor watches)
         self._threads: list[threading.Thread] = []
 
     # ------------------------------------------------------------------ Engine API
@@ -491,6 +497,7 @@ class FlyAdapterEngine:
     def _worker(self) -> None:
         if not self._wait_for_autopilot():
             return
+        self._ready_once = True
         self._set_state(EngineState.IDLE, "autopilot ready")
         while not self._stop.is_set():
             with self._lock:
@@ -604,6 +611,33 @@ class FlyAdapterEngine:
             log.error("land refused: %s", exc)
             self._set_state(EngineState.IDLE, f"land refused: {exc}")
 
+    def _watch_idle_link(self, state: EngineState) -> None:
+        """Between flights: a silent autopilot -> waiting_for_autopilot (goals are refused);
+        heartbeats and telemetry back -> idle. (In flight, fly()'s watchdog owns link loss.)"""
+        if not self._ready_once or state not in (
+            EngineState.IDLE,
+            EngineState.WAITING_FOR_AUTOPILOT,
+        ):
+            return
+        h = self._link.inner.health()
+        limits = WatchdogLimits()
+        lost = not h.heartbeat_age_s <= limits.heartbeat_timeout_s
+        fresh = h.telemetry_age_s <= limits.telemetry_timeout_s
+        if state is EngineState.IDLE and lost:
+            target, why = EngineState.WAITING_FOR_AUTOPILOT, "autopilot heartbeat lost"
+        elif state is EngineState.WAITING_FOR_AUTOPILOT and not lost and fresh:
+            target, why = EngineState.IDLE, "autopilot heard again"
+        else:
+            return
+        with self._lock:  # only while no plan is queued or flying (else the worker owns it)
+            if self._current is not None or self._pending is not None or self._state is not state:
+                return
+            self._state = target
+        log.warning(
+            "engine state: %s (%s; heartbeat %.1f s ago)", target.value, why, h.heartbeat_age_s
+        )
+        self._emit(StateChanged(target, None, None, why))
+
     def _monitor(self) -> None:
         """Geofence breach -> hold; progress events; landing -> idle once on the ground."""
         tick = 0
@@ -622,6 +656,7 @@ class FlyAdapterEngine:
                     self._set_state(EngineState.IDLE, "landed")
                 continue
             if job is None or idx is None:
+                self._watch_idle_link(state)
                 continue
             st = self._link.inner.state()
             if state is EngineState.FLYING and fence is not None:
