@@ -4,7 +4,7 @@
 Client exit codes: as ``mavtraj fly`` for ``goto --wait`` (0 reached; 3 refused; 4 link lost;
 5 pilot took over; 6 aborted, e.g. a geofence breach; 130 stopped by hold/cancel/land or a
 newer goto); otherwise 0 done, 2 bad input, 3 refused by the daemon, 4 no daemon answering.
-A first goal with a negative north needs ``--``: ``mavtraj goto -- -5,0,-3``.
+A first goal with a negative north: ``mavtraj goto --goals=-5,0,-3`` (or ``' -5,0,-3'``).
 """
 
 from __future__ import annotations
@@ -103,8 +103,10 @@ def _fail(cmd: str, exc: Exception) -> int:
 def run_goto(args: argparse.Namespace) -> int:
     from mavtraj.daemon.client import ClientError, DaemonUnreachable
 
+    if (args.goals is None) == (args.goals_flag is None):
+        raise InvalidInputError("give the goals once: N,E,D[;N,E,D...] or --goals=N,E,D[;...]")
     goals: list[dict[str, Any]] = []
-    for ned in parse_goals(args.goals):
+    for ned in parse_goals(args.goals if args.goals is not None else args.goals_flag):
         g: dict[str, Any] = {"ned": ned}
         for key, val in (
             ("max_speed_m_s", args.max_speed),
@@ -293,7 +295,15 @@ def add_parser(subparsers: Any) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    g.add_argument("goals", metavar="N,E,D[;N,E,D...]", help="goals [m, local NED], in order")
+    g.add_argument(
+        "goals", metavar="N,E,D[;N,E,D...]", nargs="?", help="goals [m, local NED], in order"
+    )
+    g.add_argument(
+        "--goals",
+        dest="goals_flag",
+        metavar="N,E,D[;N,E,D...]",
+        help="the same, for a first goal with a negative north: --goals=-5,0,-3",
+    )
     g.add_argument(
         "--arm", action="store_true", help="allow arming (the daemon's config must allow it too)"
     )

@@ -113,6 +113,15 @@ def test_no_daemon_is_exit_4_without_a_traceback(tmp_path, capsys):
         assert "no mavtraj daemon on" in err and "Traceback" not in err
     assert main(["goto", "1,2", "--socket", sock]) == 2  # bad input first, no connection
     assert "expected 3 numbers" in capsys.readouterr().err
+    assert main(["goto", "--socket", sock]) == 2
+    assert "give the goals once" in capsys.readouterr().err
+
+
+def test_negative_first_north_via_goals_flag(served, capsys):
+    eng, sock = served
+    assert main(["goto", "--goals", "-5,0,-3", "--socket", sock]) == 0
+    assert main(["goto", "--goals=-5,0,-3;-1,1,-2", "--socket", sock]) == 0
+    assert [w.position_ned_m for w in eng.submitted[1].waypoints] == [(-5, 0, -3), (-1, 1, -2)]
 
 
 def test_status_watch_streams_events_until_the_daemon_goes(capsys):

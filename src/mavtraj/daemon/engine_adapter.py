@@ -213,7 +213,12 @@ def _make_link(cfg: DaemonConfig) -> AutopilotLink:
 
     record: str | None = None
     if cfg.record_dir is not None:
-        cfg.record_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            cfg.record_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ConfigError(
+                f"record dir {str(cfg.record_dir)!r}: cannot create it: {exc.strerror or exc}"
+            ) from None
         stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%dT%H%M%SZ")
         record = str(cfg.record_dir / f"mavtraj-daemon-{stamp}.tlog")
     return MavlinkLink(
