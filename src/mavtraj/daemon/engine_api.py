@@ -19,8 +19,13 @@ Contract of an implementation:
 - ``hold`` / ``land`` / ``cancel`` return once the command is issued (not when it completes).
 - Event callbacks are called from the engine's threads and must return promptly (never block);
   the server only enqueues into bounded per-client queues.
-- Every flight ends with exactly one :class:`FlightEnded` event carrying the ``mavtraj fly``
-  summary dict (strict JSON after :func:`mavtraj.daemon.protocol.json_safe`) and its exit code.
+- A measured position outside the geofence in flight ends the flight with a hold
+  (``FlightEnded.status`` "geofence_breach").
+- Every accepted request ends with exactly one :class:`FlightEnded` event carrying the
+  ``mavtraj fly`` summary dict (strict JSON after :func:`mavtraj.daemon.protocol.json_safe`)
+  and its exit code; a plan replaced by a newer request, held, cancelled or landed ends with
+  status "superseded", "held", "cancelled" or "landing" (exit code 130).
+- :meth:`Engine.set_policy` replaces the arming policy and the fence at run time (SIGHUP).
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
+from mavtraj.daemon.geofence import Geofence
 from mavtraj.errors import InvalidInputError, MavtrajError
 from mavtraj.frames import Geodetic, geodetic_to_ned
 
@@ -274,4 +280,4 @@ class EnginePolicy:
     """What the operator's configuration allows; replaceable at run time (SIGHUP)."""
 
     allow_arm: bool = False  # arm only when a request asks AND this is true
-    fence: Any = None  # a mavtraj.daemon.geofence.Geofence, or None (no fence)
+    fence: Geofence | None = None  # None: no fence
