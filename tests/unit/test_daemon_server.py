@@ -345,3 +345,22 @@ def test_stop_closes_clients_and_unsubscribes(engine, sockdir):
     assert c.f.readline() == b""
     assert not srv.path.exists()
     c.close()
+
+
+def test_connections_leave_no_threads_or_records_behind(conn, server):
+    """Bounded resources: 200 clients come and go; the server's threads and client set return
+    to where they were."""
+    first = conn()
+    assert first.ask({"id": 0, "cmd": "status"})["ok"]
+    baseline = threading.active_count()
+    for i in range(200):
+        c = Conn(server.path)
+        assert c.ask({"id": i, "cmd": "subscribe"})["ok"]
+        c.close()
+    for _ in range(500):  # the writers notice the EOF within a poll period
+        if server.client_count == 1 and threading.active_count() <= baseline:
+            break
+        threading.Event().wait(0.02)
+    assert server.client_count == 1
+    assert threading.active_count() <= baseline
+    assert first.ask({"id": 1, "cmd": "status"})["result"]["control"]["connections"] == 201
