@@ -135,7 +135,7 @@ class Geofence:
             return FenceViolation(FenceReason.NOT_FINITE, math.nan, math.nan, pos)
         n, e, d = pos
         if self.shape == "cylinder":
-            r = math.hypot(n, e)
+            r = float(np.hypot(n, e))  # the same function as the plan check's (bit-identical)
             if r > self.radius_m:
                 return FenceViolation(FenceReason.OUTSIDE_RADIUS, r, self.radius_m, pos)
         elif self.shape == "box":
