@@ -8,6 +8,7 @@ Every clock counts seconds on its own time base. The streamer asks ``now()`` and
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections import deque
@@ -42,7 +43,18 @@ class Clock(Protocol):
 
 
 class WallClock:
-    """The monotonic wall clock; sleeps to an absolute deadline (no accumulation)."""
+    """The monotonic wall clock; sleeps to an absolute deadline (no accumulation).
+
+    With a :class:`TimeSync` that has TIMESYNC round trips, telemetry is stamped with the
+    autopilot's own sample time (time_boot_ms mapped to local time) instead of its arrival,
+    so link latency does not show up as tracking error.
+    """
+
+    #: an autopilot stamp mapped further than this before its arrival is not believed [s]
+    MAX_STAMP_AGE_S = 5.0
+
+    def __init__(self, sync: TimeSync | None = None) -> None:
+        self._sync = sync
 
     def now(self) -> float:
         return time.monotonic()
@@ -55,6 +67,10 @@ class WallClock:
             time.sleep(remaining)
 
     def stamp(self, autopilot_time_s: float | None, local_s: float) -> float:
+        if self._sync is not None and autopilot_time_s is not None:
+            t = self._sync.local_time_of(autopilot_time_s)
+            if t is not None and local_s - self.MAX_STAMP_AGE_S <= t <= local_s + 0.01:
+                return t
         return local_s
 
 
@@ -94,9 +110,16 @@ class TimeSync:
 
     Fits ``autopilot = offset + rate · local`` by least squares over a sliding window, so a
     simulated autopilot running K times faster than real time gives ``rate ≈ K``. A reboot
-    (the autopilot's stamp jumps back) clears the history. Thread-safe: the link's receive
-    thread calls :meth:`observe`, the streamer reads :meth:`estimate`.
+    (the autopilot's stamp jumps back) clears the history, but only once
+    :data:`REBOOT_CONFIRM_SAMPLES` consecutive stamps agree on the new time base: one bogus
+    stamp is dropped and counted (:attr:`rejected`), not believed. TIMESYNC round trips
+    (:meth:`observe_roundtrip`) give the offset without the link's latency. Thread-safe: the
+    link's receive thread calls :meth:`observe`, the streamer reads :meth:`estimate`.
     """
+
+    REBOOT_CONFIRM_SAMPLES = 3
+    _ROUNDTRIPS_KEPT = 16
+    _MAX_RTT_S = 5.0
 
     def __init__(self, window_s: float = 3.0, refit_every: int = 5) -> None:
         if not window_s > 0.0:
@@ -106,20 +129,79 @@ class TimeSync:
         self._samples: deque[tuple[float, float]] = deque()
         self._count = 0
         self._fit: tuple[float, float] | None = None  # (offset_s, rate)
+        self._pending: list[tuple[float, float]] = []  # (local, autopilot) after a jump back
+        self._roundtrips: deque[tuple[float, float]] = deque(maxlen=self._ROUNDTRIPS_KEPT)
+        self.rejected = 0  # stamps not believed (inconsistent jumps back)
+        self.reboots = 0
         self._lock = threading.Lock()
 
     def observe(self, autopilot_time_s: float, local_s: float) -> None:
         """Add one sample: the autopilot's stamp [s] and local arrival time [s, monotonic]."""
+        if not (math.isfinite(autopilot_time_s) and math.isfinite(local_s)):
+            with self._lock:
+                self.rejected += 1
+            return
         with self._lock:
             if self._samples and autopilot_time_s < self._samples[-1][1] - 1.0:
-                self._samples.clear()  # autopilot rebooted
+                if not self._confirm_reboot(autopilot_time_s, local_s):
+                    return
+                # REBOOT_CONFIRM_SAMPLES stamps agree: the autopilot rebooted.
+                pending, self._pending = self._pending, []
+                self._samples.clear()
+                self._roundtrips.clear()
                 self._fit = None
+                self.reboots += 1
+                for loc, ap in pending[:-1]:
+                    self._samples.append((loc, ap))
+            elif self._pending:
+                self.rejected += len(self._pending)  # the jump back was bogus
+                self._pending = []
             self._samples.append((local_s, autopilot_time_s))
             while self._samples and self._samples[0][0] < local_s - self._window_s:
                 self._samples.popleft()
             self._count += 1
             if self._fit is None or self._count % self._refit_every == 0:
                 self._refit()
+
+    def _confirm_reboot(self, ap: float, loc: float) -> bool:
+        """Collect stamps below the history; True once enough of them agree."""
+        if self._pending:
+            loc_prev, ap_prev = self._pending[-1]
+            rate = self._fit[1] if self._fit is not None else 1.0
+            ahead_max = 2.0 * max(rate, 1.0) * max(loc - loc_prev, 0.0) + 0.5
+            if not ap_prev <= ap <= ap_prev + ahead_max:
+                self.rejected += len(self._pending)
+                self._pending = []
+        self._pending.append((loc, ap))
+        return len(self._pending) >= self.REBOOT_CONFIRM_SAMPLES
+
+    def observe_roundtrip(
+        self, autopilot_time_s: float, sent_local_s: float, recv_local_s: float
+    ) -> None:
+        """A TIMESYNC answer: the autopilot's time [s] when it saw our request sent at
+        ``sent_local_s`` and answered by ``recv_local_s`` [s, monotonic]."""
+        rtt = recv_local_s - sent_local_s
+        if not (math.isfinite(autopilot_time_s) and 0.0 <= rtt <= self._MAX_RTT_S):
+            return
+        with self._lock:
+            self._roundtrips.append((rtt, autopilot_time_s - (sent_local_s + 0.5 * rtt)))
+
+    def roundtrip_offset(self) -> tuple[float, float] | None:
+        """``(offset_s, rtt_s)`` of the fastest recent TIMESYNC round trip (autopilot time =
+        local + offset, rate 1), or None without one."""
+        with self._lock:
+            if not self._roundtrips:
+                return None
+            rtt, off = min(self._roundtrips)
+            return off, rtt
+
+    def local_time_of(self, autopilot_time_s: float) -> float | None:
+        """The local (monotonic) time at which the autopilot's clock read ``autopilot_time_s``,
+        from TIMESYNC round trips (None without them)."""
+        best = self.roundtrip_offset()
+        if best is None:
+            return None
+        return autopilot_time_s - best[0]
 
     def _refit(self) -> None:
         n = len(self._samples)

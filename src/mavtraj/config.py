@@ -16,25 +16,59 @@ from typing import Any, Literal
 from mavtraj.errors import ConfigError
 from mavtraj.solver import AeroDrag, Vehicle
 
-__all__ = ["Frame", "VehicleProfile", "gravity_vector", "load_vehicle", "parse_vehicle"]
+__all__ = [
+    "DEFAULT_PROFILE",
+    "Frame",
+    "Limit",
+    "VehicleProfile",
+    "check_vehicle_value",
+    "gravity_vector",
+    "load_vehicle",
+    "parse_vehicle",
+    "resolve_limits",
+]
 
 Frame = Literal["enu", "ned"]
 
-# key: (type, required, lower bound, bound inclusive)
-_VEHICLE_KEYS: dict[str, tuple[type, bool, float | None, bool]] = {
-    "name": (str, False, None, True),
-    "mass_kg": (float, True, 0.0, False),
-    "drag_kg_s": (float, False, 0.0, True),
-    "time_weight": (float, False, 0.0, True),
-    "gravity_m_s2": (float, False, 0.0, True),
-    "max_speed_m_s": (float, False, 0.0, False),
-    "max_thrust_n": (float, False, 0.0, False),
-    "max_tilt_deg": (float, False, 0.0, False),
-    "drag_model": (str, False, None, True),
-    "drag_coefficient": (float, False, 0.0, False),
-    "length_m": (float, False, 0.0, False),
-    "air_density_kg_m3": (float, False, 0.0, False),
+# key: (type, required, lower bound, lower bound inclusive, upper bound (inclusive))
+# The upper bounds are far beyond any hovering vehicle; they keep the arithmetic finite
+# (an overflowing exp() or a 1e308 drag is a typo, not a vehicle).
+_VEHICLE_KEYS: dict[str, tuple[type, bool, float | None, bool, float | None]] = {
+    "name": (str, False, None, True, None),
+    "mass_kg": (float, True, 0.0, False, 1e6),
+    "drag_kg_s": (float, False, 0.0, True, 1e6),
+    "time_weight": (float, False, 0.0, True, 1e12),
+    "gravity_m_s2": (float, False, 0.0, True, 100.0),
+    "max_speed_m_s": (float, False, 0.0, False, 1e4),
+    "max_thrust_n": (float, False, 0.0, False, 1e9),
+    "max_tilt_deg": (float, False, 0.0, False, 89.9),
+    "drag_model": (str, False, None, True, None),
+    "drag_coefficient": (float, False, 0.0, False, 1e3),
+    "length_m": (float, False, 0.0, False, 1e3),
+    "air_density_kg_m3": (float, False, 0.0, False, 100.0),
 }
+
+
+def check_vehicle_value(key: str, raw: Any, where: str) -> float:
+    """One numeric ``[vehicle]`` value checked against its bounds; ``where`` names it in the
+    message (``"file.toml: vehicle.mass_kg"`` or a flag such as ``"--gravity"``)."""
+    _, _, lower, inclusive, upper = _VEHICLE_KEYS[key]
+    if isinstance(raw, bool) or not isinstance(raw, int | float):
+        raise ConfigError(f"{where} must be a number, got {raw!r}")
+    try:
+        x = float(raw)
+    except OverflowError:
+        raise ConfigError(f"{where} must be finite, got {raw!r}") from None
+    if not math.isfinite(x):
+        raise ConfigError(f"{where} must be finite, got {x!r}")
+    if lower is not None and (x < lower or (x == lower and not inclusive)):
+        op = ">=" if inclusive else ">"
+        raise ConfigError(f"{where} must be {op} {lower:g}, got {x!r}")
+    if upper is not None and x > upper:
+        raise ConfigError(f"{where} must be <= {upper:g}, got {x!r}")
+    return x
+
+
 _TABLES = ("vehicle", "mock")
 _DRAG_MODELS = ("linear", "paper")
 
@@ -118,22 +152,14 @@ def parse_vehicle(data: dict[str, Any], source: str = "<memory>") -> VehicleProf
                 f"{source}: unknown key vehicle.{key} = {raw!r} "
                 f"(known: {', '.join(sorted(_VEHICLE_KEYS))})"
             )
-        typ, _, lower, inclusive = _VEHICLE_KEYS[key]
+        typ = _VEHICLE_KEYS[key][0]
         if typ is str:
             if not isinstance(raw, str):
                 raise ConfigError(f"{source}: vehicle.{key} must be a string, got {raw!r}")
             values[key] = raw
             continue
-        if isinstance(raw, bool) or not isinstance(raw, int | float):
-            raise ConfigError(f"{source}: vehicle.{key} must be a number, got {raw!r}")
-        x = float(raw)
-        if not math.isfinite(x):
-            raise ConfigError(f"{source}: vehicle.{key} must be finite, got {x!r}")
-        if lower is not None and (x < lower or (x == lower and not inclusive)):
-            op = ">=" if inclusive else ">"
-            raise ConfigError(f"{source}: vehicle.{key} must be {op} {lower:g}, got {x!r}")
-        values[key] = x
-    for key, (_, required, _, _) in _VEHICLE_KEYS.items():
+        values[key] = check_vehicle_value(key, raw, f"{source}: vehicle.{key}")
+    for key, (_, required, _, _, _) in _VEHICLE_KEYS.items():
         if required and key not in values:
             raise ConfigError(f"{source}: missing required key vehicle.{key}")
     if values.get("max_tilt_deg", 0.0) >= 90.0:
@@ -156,14 +182,70 @@ def parse_vehicle(data: dict[str, Any], source: str = "<memory>") -> VehicleProf
 
 
 def load_vehicle(path: str | Path) -> VehicleProfile:
-    """Read and validate a vehicle profile TOML file."""
+    """Read and validate a vehicle profile TOML file (the one loader of ``plan`` and ``fly``)."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"cannot read vehicle profile {str(p)!r}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"vehicle profile {str(p)!r} is not UTF-8 text (byte {exc.start}): is it a TOML file?"
+        ) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML: {exc}") from None
     return parse_vehicle(data, str(p))
+
+
+# The paper's Case-1 small rotorcraft (DJI Phantom 4 Pro), used when no profile is given.
+DEFAULT_PROFILE = VehicleProfile(
+    name="Case-1 quad (built-in)",
+    mass_kg=1.388,
+    drag_kg_s=0.08,
+    time_weight=10.0,
+    gravity_m_s2=9.81,
+    source="built-in",
+)
+
+
+@dataclass(frozen=True, slots=True)
+class Limit:
+    """A planning limit that applies, and where it came from (a flag, a profile, none)."""
+
+    value: float | None
+    source: str
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"value": self.value, "source": self.source}
+
+
+_LIMIT_FLAGS = {
+    "max_speed_m_s": "--max-speed",
+    "max_thrust_n": "--max-thrust",
+    "max_tilt_deg": "--max-tilt",
+}
+
+
+def resolve_limits(
+    profile: VehicleProfile | None,
+    overrides: dict[str, float | None] | None = None,
+    *,
+    no_limits: bool = False,
+) -> dict[str, Limit]:
+    """The speed, thrust and tilt limits that apply: a flag (``overrides``, keyed by the
+    profile's field names) wins over the profile; ``no_limits`` drops the profile's."""
+    out: dict[str, Limit] = {}
+    for key, flag in _LIMIT_FLAGS.items():
+        given = (overrides or {}).get(key)
+        if given is not None:
+            out[key] = Limit(check_vehicle_value(key, given, flag), flag)
+            continue
+        value = None if profile is None or no_limits else getattr(profile, key)
+        if value is not None:
+            assert profile is not None
+            out[key] = Limit(float(value), f"profile {profile.source}")
+        else:
+            out[key] = Limit(None, "--no-limits" if no_limits else "none")
+    return out

@@ -8,29 +8,45 @@ ArduPilot Copter: GUIDED (confirmed from HEARTBEAT; an early override by the RC 
 retried), arm only if allowed, MAV_CMD_NAV_TAKEOFF and wait for the altitude, then stream
 pos+vel+acc targets.
 
-The stream runs in its own thread so it never lapses while a command blocks. Any exit
-(success, refusal, lost link, Ctrl-C) stops the stream deliberately: PX4 is handed over to
-Hold while the stream still runs, ArduPilot is left holding its last position target in
-GUIDED. A pilot's mode change is respected: the stream stops at once and nothing is commanded.
+Safety rules (issue 7), each enforced in one place here:
+
+- mavtraj sends an arm command only with ``FlyOptions.arm`` and only to a vehicle that was
+  disarmed when the flight was asked for (:meth:`_Flight._ensure_armed` is the only caller of
+  ``link.arm``). A vehicle that disarms or reboots during the engagement is not re-armed.
+- Before anything is commanded, the goal and the whole planned path are checked against an
+  altitude floor (``min_altitude_m`` above home/the start, ``allow_below`` to override) and
+  a maximum distance (:func:`check_goal`, :func:`floor_violation`).
+- Every exit hands over: success, refusal, Ctrl-C/SIGTERM/SIGHUP (:class:`SignalGuard`
+  defers further signals until the hand-over is done), a dead stream or heartbeat thread.
+  Only a pilot's mode change, a disarm or a lost link stop the stream without commanding.
+  If mavtraj armed the vehicle and the engagement failed on the ground, it disarms it.
+- Non-finite telemetry is telemetry lost (the watchdog holds). After a stall of the process
+  longer than the telemetry timeout the stream holds the last setpoint until the watchdog has
+  looked at the vehicle again (no jump ahead in the plan).
+- Memory is flat: samples are a ring buffer, tracking errors streaming statistics.
+
+The stream runs in its own thread so it never lapses while a command blocks.
 """
 
 from __future__ import annotations
 
-import importlib
-import inspect
+import contextlib
 import logging
 import math
+import signal
+import threading
 import time
-import tomllib
-from collections.abc import Callable
+from collections import deque
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
+from types import FrameType
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from mavtraj.clock import Clock
-from mavtraj.errors import ConfigError, EngagementError, InvalidInputError, LinkError
+from mavtraj.errors import EngagementError, InvalidInputError, LinkError
 from mavtraj.frames import enu_to_ned, ned_to_enu
 from mavtraj.link.base import (
     AutopilotKind,
@@ -42,20 +58,28 @@ from mavtraj.link.base import (
 )
 from mavtraj.setpoints import HoldSource, SetpointSource, TrajectorySource, YawMode, YawPolicy
 from mavtraj.stream import DEFAULT_RATE_HZ, Streamer, validate_rate_hz
-from mavtraj.watchdog import Action, Reason, WatchdogLimits, decide
+from mavtraj.watchdog import Action, Reason, WatchdogLimits, decide, finite3
 
 __all__ = [
     "EXIT_ABORTED",
     "EXIT_BAD_INPUT",
+    "EXIT_HANGUP",
     "EXIT_INTERRUPTED",
     "EXIT_LINK_LOST",
     "EXIT_OK",
     "EXIT_PILOT_TAKEOVER",
     "EXIT_REFUSED",
+    "EXIT_TERMINATED",
     "FlightResult",
     "FlyOptions",
+    "Interrupted",
+    "SignalGuard",
+    "check_goal",
+    "floor_violation",
     "fly",
+    "ground_down_m",
     "load_vehicle_ned_or_enu",
+    "strict_json_value",
 ]
 
 log = logging.getLogger(__name__)
@@ -67,7 +91,9 @@ EXIT_REFUSED = 3  # engagement refused: mode/arming refused or overridden, wrong
 EXIT_LINK_LOST = 4  # no autopilot / link lost / no answer to a command
 EXIT_PILOT_TAKEOVER = 5  # someone else changed the mode (or disarmed) during the flight
 EXIT_ABORTED = 6  # the flight was stopped by the watchdog (telemetry lost, deviation) or no plan
-EXIT_INTERRUPTED = 130  # Ctrl-C
+EXIT_INTERRUPTED = 130  # Ctrl-C (128 + SIGINT)
+EXIT_TERMINATED = 143  # SIGTERM (systemd stop, docker stop)
+EXIT_HANGUP = 129  # SIGHUP (the SSH session closed)
 
 STATUS_EXIT = {
     "ok": EXIT_OK,
@@ -77,14 +103,26 @@ STATUS_EXIT = {
     "telemetry_lost": EXIT_ABORTED,
     "deviation": EXIT_ABORTED,
     "large_deviation": EXIT_ABORTED,
+    "invalid_plan": EXIT_ABORTED,
+    "below_floor": EXIT_ABORTED,
+    "stream_failed": EXIT_ABORTED,
+    "stalled": EXIT_ABORTED,
     "infeasible": EXIT_ABORTED,
     "interrupted": EXIT_INTERRUPTED,
+    "terminated": EXIT_TERMINATED,
+    "hangup": EXIT_HANGUP,
 }
 
 PRESTREAM_S = 1.2  # PX4 wants setpoints >= 1 s before OFFBOARD (autopilot seconds)
 MONITOR_PERIOD_S = 0.05  # watchdog cadence [s, stream clock]
 ON_GROUND_AGL_M = 0.3  # below this height above the start the vehicle counts as on the ground
 ARRIVAL_TOLERANCE_M = 0.3
+MAX_SAMPLES = 30_000  # flown samples kept for the plot (10 min at 50 Hz): a ring buffer
+MAX_STALL_RECOVERIES = 5  # then the flight holds and ends
+FLOOR_CHECK_SAMPLES = 400  # points of a plan checked against the altitude floor
+FLOOR_TOLERANCE_M = 0.05
+MAX_TIMEOUT_S = 3600.0  # sane upper bound of every timeout/duration option [s]
+MAX_DISTANCE_LIMIT_M = 1e6  # the largest --max-distance accepted [m]
 
 # The paper's Case-1 small rotorcraft (DJI Phantom 4 Pro), used when no --vehicle is given.
 DEFAULT_MASS_KG = 1.388
@@ -100,10 +138,27 @@ def _vec(v: Any) -> Vec3:
     return (a[0], a[1], a[2])
 
 
+def _check_seconds(name: str, v: float | None, *, allow_zero: bool = False) -> None:
+    if v is None:
+        return
+    ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+    ok = ok and (v >= 0 if allow_zero else v > 0) and v <= MAX_TIMEOUT_S
+    if not ok:
+        low = ">= 0" if allow_zero else "> 0"
+        raise InvalidInputError(
+            f"{name} must be finite, {low} and <= {MAX_TIMEOUT_S:g} s, got {v!r}"
+        )
+
+
 @dataclass(frozen=True, slots=True)
 class FlyOptions:
     """What to fly. ``goal_*`` are in ``frame`` ("ned" or "enu", local, metres from the
-    autopilot's local origin). ``vehicle`` must be in the same frame (gravity direction)."""
+    autopilot's local origin). ``vehicle`` must be in the same frame (gravity direction).
+
+    ``min_altitude_m``: the goal and every planned point stay at least this high above the
+    ground reference (:func:`ground_down_m`) unless ``allow_below``; ``max_distance_m``: the
+    goal is at most this far from the start. ``limit_sources`` names where each planning
+    limit came from (reported in the summary's ``limits``)."""
 
     goal_position_m: Vec3
     goal_velocity_m_s: Vec3 = (0.0, 0.0, 0.0)
@@ -124,6 +179,10 @@ class FlyOptions:
     ready_timeout_s: float = 90.0
     command_timeout_s: float = 6.0
     takeoff_timeout_s: float = 30.0
+    min_altitude_m: float = 1.0
+    allow_below: bool = False
+    max_distance_m: float = 1000.0
+    limit_sources: Mapping[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.frame not in ("ned", "enu"):
@@ -136,6 +195,10 @@ class FlyOptions:
                 if not math.isfinite(x):
                     raise InvalidInputError(f"{name} axis {axis} must be finite, got {x!r}")
             object.__setattr__(self, name, _vec(v))
+        if math.hypot(*self.goal_velocity_m_s) > 100.0:
+            raise InvalidInputError(
+                f"goal_velocity_m_s must be at most 100 m/s, got {self.goal_velocity_m_s!r}"
+            )
         validate_rate_hz(self.rate_hz)
         if not (math.isfinite(self.takeoff_alt_m) and 0.5 <= self.takeoff_alt_m <= 100.0):
             raise InvalidInputError(
@@ -145,14 +208,32 @@ class FlyOptions:
             raise InvalidInputError(
                 f"max_tilt_deg must be in [5, 85] deg, got {self.max_tilt_deg!r}"
             )
-        for name in ("duration_s", "max_speed_m_s", "max_thrust_n"):
+        _check_seconds("duration_s", self.duration_s)
+        for name, upper in (("max_speed_m_s", 1e3), ("max_thrust_n", 1e9)):
             v = getattr(self, name)
-            if v is not None and not (math.isfinite(v) and v > 0):
-                raise InvalidInputError(f"{name} must be > 0, got {v!r}")
+            if v is not None and not (math.isfinite(v) and 0 < v <= upper):
+                raise InvalidInputError(f"{name} must be > 0 and <= {upper:g}, got {v!r}")
         if self.on_end not in ("handover", "hold"):
             raise InvalidInputError(f"on_end must be 'handover' or 'hold', got {self.on_end!r}")
-        if self.hold_s is not None and not (math.isfinite(self.hold_s) and self.hold_s >= 0):
-            raise InvalidInputError(f"hold_s must be >= 0, got {self.hold_s!r}")
+        _check_seconds("hold_s", self.hold_s, allow_zero=True)
+        for name in (
+            "identify_timeout_s",
+            "ready_timeout_s",
+            "command_timeout_s",
+            "takeoff_timeout_s",
+        ):
+            _check_seconds(name, getattr(self, name))
+        if not (math.isfinite(self.min_altitude_m) and 0.0 <= self.min_altitude_m <= 1e4):
+            raise InvalidInputError(
+                f"min_altitude_m must be in [0, 10000] m, got {self.min_altitude_m!r}"
+            )
+        if not (
+            math.isfinite(self.max_distance_m) and 0.0 < self.max_distance_m <= MAX_DISTANCE_LIMIT_M
+        ):
+            raise InvalidInputError(
+                f"max_distance_m must be in (0, {MAX_DISTANCE_LIMIT_M:g}] m, "
+                f"got {self.max_distance_m!r}"
+            )
 
     @property
     def goal_position_ned_m(self) -> Vec3:
@@ -168,46 +249,126 @@ class FlyOptions:
 
 
 def load_vehicle_ned_or_enu(path: str | None, frame: str) -> Any:
-    """A ``mavtraj.solver.Vehicle`` with gravity pointing down in ``frame``.
+    """A ``mavtraj.solver.Vehicle`` with gravity pointing down in ``frame``, from the one
+    profile loader (:func:`mavtraj.config.load_vehicle`); the Case-1 quad without a path."""
+    from mavtraj.config import DEFAULT_PROFILE, load_vehicle
 
-    Uses ``mavtraj.config.load_vehicle`` when available; otherwise reads the profile's
-    ``[vehicle]`` table (mass_kg, drag_kg_s, time_weight, gravity_m_s2 magnitude).
-    """
-    from mavtraj.solver import Vehicle
+    profile = DEFAULT_PROFILE if path is None else load_vehicle(path)
+    return profile.vehicle("enu" if frame == "enu" else "ned")
 
-    g_sign = 1.0 if frame == "ned" else -1.0
-    if path is None:
-        return Vehicle(
-            mass_kg=DEFAULT_MASS_KG,
-            drag_kg_s=DEFAULT_DRAG_KG_S,
-            time_weight=DEFAULT_TIME_WEIGHT,
-            gravity_m_s2=(0.0, 0.0, g_sign * DEFAULT_GRAVITY_M_S2),
+
+# ---------------------------------------------------------------------- pure decisions
+def ground_down_m(start: VehicleState, on_ground: bool) -> float:
+    """The ground's D [m, local NED] the altitude floor is measured from: the start position
+    when the vehicle starts on the ground; in the air, home (the local origin, where PX4's
+    EKF and ArduCopter put it) unless the vehicle is already below it."""
+    assert start.position_ned_m is not None
+    d = start.position_ned_m[2]
+    return d if on_ground else max(0.0, d)
+
+
+def check_goal(goal_ned: Vec3, start_ned: Vec3, ground_d: float, opts: FlyOptions) -> None:
+    """Refuse a goal below the floor or out of reach (raises InvalidInputError)."""
+    dist = math.dist(goal_ned, start_ned)
+    if not dist <= opts.max_distance_m:
+        raise InvalidInputError(
+            f"--to is {dist:.6g} m from the vehicle, beyond --max-distance "
+            f"{opts.max_distance_m:g} m"
         )
-    try:
-        config: Any = importlib.import_module("mavtraj.config")
-    except ImportError:
-        config = None
-    loader = getattr(config, "load_vehicle", None)
-    if loader is not None:
-        # The contract is load_vehicle(path, frame) -> Vehicle; an earlier shape returned a
-        # frame-free profile with .vehicle(frame). Accept both.
-        if "frame" in inspect.signature(loader).parameters:
-            return loader(path, frame=frame)
-        profile = loader(path)
-        return profile.vehicle(frame) if hasattr(profile, "vehicle") else profile
-    try:
-        with open(path, "rb") as f:
-            table = tomllib.load(f)["vehicle"]
-        return Vehicle(
-            mass_kg=float(table["mass_kg"]),
-            drag_kg_s=float(table["drag_kg_s"]),
-            time_weight=float(table["time_weight"]),
-            gravity_m_s2=(0.0, 0.0, g_sign * float(table.get("gravity_m_s2", 9.81))),
+    if opts.allow_below:
+        return
+    floor_d = ground_d - opts.min_altitude_m
+    if not goal_ned[2] <= floor_d + 1e-9:
+        height = ground_d - goal_ned[2]
+        raise InvalidInputError(
+            f"--to D={goal_ned[2]:g} m (NED, down positive) is {height:.2f} m above the ground "
+            f"(D={ground_d:.2f}), below the floor of --min-altitude {opts.min_altitude_m:g} m "
+            "(D must be <= "
+            f"{floor_d:.2f}); --allow-below overrides"
         )
-    except (OSError, KeyError, TypeError, ValueError, tomllib.TOMLDecodeError) as exc:
-        raise ConfigError(f"cannot read vehicle profile {path!r}: {exc}") from exc
 
 
+def floor_violation(down_m: NDArray[np.float64], floor_d: float, start_d: float) -> float | None:
+    """The lowest planned D [m] if the path dips below the floor (or below its start, when it
+    starts under the floor), else None. NaN counts as a violation."""
+    allowed = max(floor_d, start_d) + FLOOR_TOLERANCE_M
+    if down_m.size == 0:
+        return None
+    worst = float(np.max(down_m))
+    if not (np.all(np.isfinite(down_m)) and worst <= allowed):
+        return worst
+    return None
+
+
+def strict_json_value(x: Any) -> Any:
+    """NaN/inf -> None (JSON null), recursively; everything else unchanged."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: strict_json_value(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [strict_json_value(v) for v in x]
+    return x
+
+
+# ---------------------------------------------------------------------- signals
+class Interrupted(KeyboardInterrupt):
+    """SIGINT, SIGTERM or SIGHUP turned into an interrupt; ``signum`` says which."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+_SIGNAL_STATUS = {signal.SIGINT: "interrupted", signal.SIGTERM: "terminated"}
+if hasattr(signal, "SIGHUP"):
+    _SIGNAL_STATUS[signal.SIGHUP] = "hangup"
+
+
+class SignalGuard:
+    """SIGINT/SIGTERM/SIGHUP raise :class:`Interrupted` in the main thread, except inside
+    :meth:`deferred` (the hand-over), where they are only noted: a second Ctrl-C must not
+    cut the hand-over short or lose the summary."""
+
+    def __init__(self) -> None:
+        self._deferring = 0
+        self.pending: int | None = None
+        self._old: dict[int, Any] = {}
+
+    def install(self) -> SignalGuard:
+        if threading.current_thread() is not threading.main_thread():
+            return self
+        for sig in _SIGNAL_STATUS:
+            self._old[sig] = signal.signal(sig, self._handler)
+        return self
+
+    def restore(self) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old.clear()
+
+    def _handler(self, signum: int, _frame: FrameType | None) -> None:
+        if self._deferring:
+            self.pending = signum
+            log.warning("%s during the hand-over: finishing it first", signal.Signals(signum).name)
+            return
+        raise Interrupted(signum)
+
+    @contextlib.contextmanager
+    def deferred(self) -> Iterator[None]:
+        self._deferring += 1
+        try:
+            yield
+        finally:
+            self._deferring -= 1
+
+
+@contextlib.contextmanager
+def _no_guard() -> Iterator[None]:
+    yield
+
+
+# ---------------------------------------------------------------------- the flight
 @dataclass
 class _Leg:
     source: TrajectorySource
@@ -216,7 +377,7 @@ class _Leg:
 
 @dataclass
 class FlightResult:
-    """The outcome. ``summary`` has exactly the keys of issue 3; the rest is for plots/tests."""
+    """The outcome. ``summary`` is strict-JSON-ready (None for unknown values)."""
 
     summary: dict[str, Any]
     exit_code: int
@@ -226,6 +387,37 @@ class FlightResult:
     autopilot: str = ""
 
 
+class _ErrorStats:
+    """Streaming RMS and max of the tracking error (flat memory)."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.sum_sq = 0.0
+        self.max = -math.inf
+
+    def add(self, e: float) -> None:
+        if not math.isfinite(e):
+            return
+        self.n += 1
+        self.sum_sq += e * e
+        self.max = max(self.max, e)
+
+    @property
+    def rms(self) -> float | None:
+        return math.sqrt(self.sum_sq / self.n) if self.n else None
+
+
+class _Abort(Exception):
+    """Ends the flight. ``hand_over``: command the hand-over (the stream or heartbeat thread
+    failed); otherwise stop streaming at once and command nothing (pilot, disarm, lost link)."""
+
+    def __init__(self, reason: Reason, hand_over: bool = False, status: str | None = None) -> None:
+        super().__init__(reason.value)
+        self.reason = reason
+        self.hand_over = hand_over
+        self.status = status or reason.value
+
+
 class _Flight:
     def __init__(self, link: AutopilotLink, opts: FlyOptions) -> None:
         self.link = link
@@ -233,14 +425,26 @@ class _Flight:
         self.clock: Clock | None = None
         self.streamer: Streamer | None = None
         self.engaged = False  # we changed the mode: we owe a handover
+        self.arm_allowed = False  # --arm and the vehicle was disarmed when asked
+        self.armed_by_us = False
+        self.disarmed_after_failure = False
         self.legs: list[tuple[float, _Leg]] = []  # (stream time the leg took over, leg)
-        self.samples: list[tuple[float, Vec3, Vec3]] = []  # (stream time, pos, vel)
-        self.track: list[tuple[float, float]] = []  # (stream time, tracking error) main legs
+        self.samples: deque[tuple[float, Vec3, Vec3]] = deque(maxlen=MAX_SAMPLES)
+        self.track = _ErrorStats()  # tracking error of the main legs
         self.replans = 0
+        self.stall_recoveries = 0
         self.status = "ok"
         self.message = ""
         self.vehicle: Any = None
         self.start_state: VehicleState | None = None
+        self.ground_d: float | None = None
+        self.guard: SignalGuard | None = None
+        # online summary values (the samples are a ring buffer)
+        self._prev: tuple[float, Vec3, Vec3] | None = None
+        self._end_capture: tuple[float, Vec3, Vec3] | None = None  # (t_end, p, v)
+        self._arrived_t: float | None = None
+        self._closest: tuple[float, float] | None = None  # (distance, t)
+        self._last_monitor_wall: float | None = None
 
     # ------------------------------------------------------------------ helpers
     def _now(self) -> float:
@@ -256,13 +460,43 @@ class _Flight:
         new = self.link.drain_positions()
         for s in new:
             t = self.clock.stamp(s.autopilot_s, s.local_s)
-            self.samples.append((t, s.position_ned_m, s.velocity_ned_m_s))
+            cur = (t, s.position_ned_m, s.velocity_ned_m_s)
+            self.samples.append(cur)
+            self._observe_online(cur)
+            self._prev = cur
         return new
+
+    def _observe_online(self, cur: tuple[float, Vec3, Vec3]) -> None:
+        """The final error at the planned arrival and the arrival time, as samples arrive."""
+        if not self.legs:
+            return
+        t, p, v = cur
+        t_begin = self.legs[0][0]
+        last = self.legs[-1][1].source
+        t_end = last.t_start_s + last.duration_s
+        prev = self._prev
+        if prev is not None and prev[0] < t_end <= t:
+            w = (t_end - prev[0]) / (t - prev[0]) if t > prev[0] else 1.0
+            p_end = tuple(a + w * (b - a) for a, b in zip(prev[1], p, strict=True))
+            v_end = tuple(a + w * (b - a) for a, b in zip(prev[2], v, strict=True))
+            self._end_capture = (t_end, _vec(p_end), _vec(v_end))
+        if t >= t_begin:
+            dist = math.dist(p, last.goal_position_ned_m)
+            if self._arrived_t is None and dist <= ARRIVAL_TOLERANCE_M:
+                self._arrived_t = t
+            if self._closest is None or dist < self._closest[0]:
+                self._closest = (dist, t)
 
     def _start_stream(self, source: SetpointSource) -> Streamer:
         assert self.clock is not None
         if self.streamer is None:
-            self.streamer = Streamer(self.link, source, self.clock, self.opts.rate_hz)
+            self.streamer = Streamer(
+                self.link,
+                source,
+                self.clock,
+                self.opts.rate_hz,
+                stall_hold_s=self.opts.limits.telemetry_timeout_s,
+            )
             self.streamer.start_thread()
         else:
             self.streamer.source = source
@@ -323,6 +557,39 @@ class _Flight:
         """Largest angle [deg] between the planned thrust and "up" (against gravity)."""
         return float(sol.trajectory.max_tilt()[0])
 
+    def _path_down(self, sol: Any) -> NDArray[np.float64]:
+        """Planned D [m, NED] at FLOOR_CHECK_SAMPLES points (ends included)."""
+        src = TrajectorySource(sol.trajectory, 0.0, YawPolicy(YawMode.FREE), frame=self.opts.frame)
+        tt = np.linspace(0.0, float(sol.duration_s), FLOOR_CHECK_SAMPLES)
+        return np.asarray(src.sample_ned(tt)[0][:, 2], dtype=np.float64)
+
+    def _below_floor(self, sol: Any, start_d: float) -> float | None:
+        if self.opts.allow_below or self.ground_d is None:
+            return None
+        floor_d = self.ground_d - self.opts.min_altitude_m
+        return floor_violation(self._path_down(sol), floor_d, start_d)
+
+    def _on_ground(self, st: VehicleState) -> bool:
+        if st.landed is LandedState.ON_GROUND:
+            return True
+        if st.landed in (LandedState.IN_AIR, LandedState.TAKEOFF, LandedState.LANDING):
+            return False
+        start = self.start_state
+        if start is None or start.position_ned_m is None or st.position_ned_m is None:
+            return False
+        return start.position_ned_m[2] - st.position_ned_m[2] < ON_GROUND_AGL_M
+
+    def _healthy_or_raise(self) -> None:
+        """A dead stream or heartbeat/receive thread ends the flight through the hand-over."""
+        err = self.streamer.error if self.streamer is not None else None
+        thread_err = getattr(self.link, "thread_error", None)
+        if err is None and thread_err is None:
+            return
+        failed = err if err is not None else thread_err
+        status = "link_lost" if isinstance(failed, LinkError) else "stream_failed"
+        self.message = f"setpoint stream or link thread failed: {failed!r}"
+        raise _Abort(Reason.STREAM_FAILED, hand_over=True, status=status)
+
     # ------------------------------------------------------------------ phases
     def engage(self) -> VehicleState:
         link, opts = self.link, self.opts
@@ -334,28 +601,91 @@ class _Flight:
                 f"(HEARTBEAT.autopilot={ident.autopilot_code}); mavtraj will not engage"
             )
         st = link.wait_ready(opts.ready_timeout_s)
+        if not (finite3(st.position_ned_m) and finite3(st.velocity_ned_m_s)):
+            raise EngagementError(f"the autopilot's position estimate is not finite: {st}")
         self.start_state = st
         self.clock = link.clock()
         if not st.armed and not opts.arm:
             raise EngagementError(
                 f"the vehicle is disarmed ({st.mode_name}); pass --arm to let mavtraj arm it"
             )
+        self.arm_allowed = opts.arm and not st.armed
+        self.preflight(st)
         assert st.position_ned_m is not None
         hold_yaw = self._yaw_now(st).yaw_rad
         if ident.kind is AutopilotKind.PX4:
             # Proof of life first: PX4 refuses OFFBOARD (armed) or arming (disarmed) without it.
             self._start_stream(HoldSource(st.position_ned_m, hold_yaw))
             self._sleep(PRESTREAM_S)
-            self.engaged = True
-            link.set_mode(FlightMode.GUIDED, opts.command_timeout_s)
-            if not link.state().armed:
-                link.arm(opts.command_timeout_s)
-        else:
-            self.engaged = True
-            link.set_mode(FlightMode.GUIDED, opts.command_timeout_s)
-            if not link.state().armed:
-                link.arm(opts.command_timeout_s)
+            self._healthy_or_raise()
+        self.engaged = True
+        link.set_mode(FlightMode.GUIDED, opts.command_timeout_s)
+        self._ensure_armed()
         return link.state()
+
+    def preflight(self, st: VehicleState) -> None:
+        """Before anything is commanded: the goal and the planned path against the floor and
+        the distance limit (InvalidInputError), and a feasible plan (else ``infeasible``)."""
+        assert st.position_ned_m is not None
+        opts = self.opts
+        on_ground = self.needs_takeoff()
+        self.ground_d = ground_down_m(st, on_ground)
+        goal_p, goal_v = opts.goal_position_ned_m, opts.goal_velocity_ned_m_s
+        check_goal(goal_p, st.position_ned_m, self.ground_d, opts)
+        if on_ground:  # the main plan starts at rest after the climb
+            p0 = st.position_ned_m
+            p_start: Vec3 = (p0[0], p0[1], p0[2] - opts.takeoff_alt_m)
+            v_start: Vec3 = (0.0, 0.0, 0.0)
+        else:
+            assert st.velocity_ned_m_s is not None
+            p_start, v_start = st.position_ned_m, st.velocity_ned_m_s
+        sol = self._solve(p_start, v_start, goal_p, goal_v, True)
+        if sol.status == "infeasible":
+            raise _Preflight("infeasible", f"no feasible plan: {sol.message}")
+        worst = self._below_floor(sol, p_start[2])
+        if worst is not None:
+            assert self.ground_d is not None
+            raise InvalidInputError(
+                f"the plan to --to {opts.goal_position_m} dips to D={worst:.2f} m, below the "
+                f"floor D={self.ground_d - opts.min_altitude_m:.2f} m (--min-altitude "
+                f"{opts.min_altitude_m:g} m above the ground); --allow-below overrides"
+            )
+
+    def _ensure_armed(self) -> None:
+        """The only place mavtraj arms: with --arm, a vehicle that was disarmed when asked."""
+        st = self.link.state()
+        if st.armed:
+            return
+        start = self.start_state
+        if not self.arm_allowed:
+            if start is not None and start.armed:
+                raise EngagementError(
+                    "the vehicle disarmed during the engagement (it was armed when the flight "
+                    "was asked for: rebooted, or disarmed by someone else); mavtraj will not "
+                    "arm it"
+                )
+            raise EngagementError(
+                f"the vehicle is disarmed ({st.mode_name}); pass --arm to let mavtraj arm it"
+            )
+        self.armed_by_us = True  # set first: an arm that lands after a timeout is still ours
+        self.link.arm(self.opts.command_timeout_s)
+
+    def disarm_if_ours_on_ground(self) -> None:
+        """Engagement failed after mavtraj armed the vehicle: disarm it if it is on the ground."""
+        if not self.armed_by_us:
+            return
+        try:
+            st = self.link.state()
+            if not st.armed:
+                return
+            if not self._on_ground(st):
+                log.warning("the vehicle mavtraj armed is in the air: left armed, handed over")
+                return
+            self.link.disarm(self.opts.command_timeout_s)
+            self.disarmed_after_failure = True
+            log.warning("engagement failed on the ground: disarmed the vehicle mavtraj armed")
+        except Exception as exc:  # report, never mask the original failure
+            log.error("could not disarm the vehicle after the failed engagement: %s", exc)
 
     def needs_takeoff(self) -> bool:
         """On the ground when the flight was asked for (EXTENDED_SYS_STATE, else: disarmed)."""
@@ -394,9 +724,14 @@ class _Flight:
             self._collect()
             cur = link.state()
             self._check_engaged(cur)
+            if self.streamer is not None and self.streamer.stalled:
+                raise EngagementError("the process stalled during the take-off: handing over")
             p, v = cur.position_ned_m, cur.velocity_ned_m_s
-            settled = p is not None and v is not None and math.hypot(*v) < 0.2
-            if settled and p is not None and abs(p[2] - target[2]) < 0.15:
+            settled = (
+                p is not None and v is not None and finite3(p) and finite3(v)
+                and math.hypot(*v) < 0.2 and abs(p[2] - target[2]) < 0.15
+            )  # fmt: skip
+            if settled:
                 return cur
             if self._now() > t_deadline:
                 raise EngagementError(
@@ -405,12 +740,57 @@ class _Flight:
                 )
 
     def _check_engaged(self, st: VehicleState) -> None:
+        self._healthy_or_raise()
         h = self.link.health()
         d = decide(None, st, h, 0, self.opts.limits)
         if d.action is Action.ABORT:
             raise _Abort(d.reason)
-        if self.streamer is not None and self.streamer.error is not None:
-            raise _Abort(Reason.LINK_LOST)
+
+    def _process_stalled(self) -> bool:
+        """True if this process did not run for longer than the telemetry timeout (SIGSTOP,
+        a frozen machine) or the stream noticed such a gap. Wall clock: a stall is real time."""
+        now = time.monotonic()
+        last, self._last_monitor_wall = self._last_monitor_wall, now
+        gap = 0.0 if last is None else now - last
+        stalled_stream = self.streamer is not None and self.streamer.stalled
+        return stalled_stream or gap > self.opts.limits.telemetry_timeout_s
+
+    def _recover_from_stall(self, goal_p: Vec3, goal_v: Vec3) -> None:
+        """The stream holds the last setpoint; wait for telemetry that arrived after the
+        stall, let the watchdog decide on it, then fly on with a plan from where the vehicle
+        is (or abort/hold as the watchdog says)."""
+        streamer = self.streamer
+        assert streamer is not None
+        streamer.freeze()
+        self.stall_recoveries += 1
+        t_resume = time.monotonic()
+        log.warning("the process stalled: holding the last setpoint until the watchdog decides")
+        deadline = t_resume + self.opts.limits.heartbeat_timeout_s
+        while time.monotonic() < deadline:
+            st = self.link.state()
+            hb, pos = st.heartbeat_local_s, st.position_local_s
+            if hb is not None and pos is not None and hb >= t_resume and pos >= t_resume:
+                break
+            time.sleep(0.02)
+        self._collect()
+        cur = self.link.state()
+        self._healthy_or_raise()
+        d = decide(None, cur, self.link.health(), self.replans, self.opts.limits)
+        if d.action is Action.ABORT:
+            raise _Abort(d.reason)
+        if d.action is Action.HOLD:
+            raise _Hold(d.reason, d.reason.value)
+        if self.stall_recoveries > MAX_STALL_RECOVERIES:
+            raise _Hold(Reason.NOMINAL, "stalled")
+        assert cur.position_ned_m is not None
+        new = self._plan(cur, goal_p, goal_v, main=True)
+        if new.status == "infeasible" or self._below_floor(new, cur.position_ned_m[2]):
+            raise _Hold(Reason.BELOW_FLOOR, "stalled")
+        nsrc = TrajectorySource(new.trajectory, self._now(), self._yaw_now(cur), self.opts.frame)
+        self.legs.append((nsrc.t_start_s, _Leg(nsrc, new)))
+        streamer.resume(nsrc)
+        self._last_monitor_wall = time.monotonic()
+        log.warning("after the stall: replanned from the measured state")
 
     def fly_plan(self, st: VehicleState) -> None:
         opts = self.opts
@@ -419,57 +799,83 @@ class _Flight:
         if sol.status == "infeasible":
             self.status, self.message = "infeasible", f"no feasible plan: {sol.message}"
             return
+        assert st.position_ned_m is not None
+        worst = self._below_floor(sol, st.position_ned_m[2])
+        if worst is not None:
+            self.status = "below_floor"
+            self.message = f"the plan from here dips to D={worst:.2f} m, below the floor: held"
+            return
         src = TrajectorySource(sol.trajectory, self._now(), self._yaw_now(st), frame=opts.frame)
         leg = _Leg(src, sol)
         self.legs.append((src.t_start_s, leg))
         self._start_stream(src)
         self._collect()  # samples from before the leg are not tracking samples
+        self._last_monitor_wall = time.monotonic()
+        try:
+            self._monitor(goal_p, goal_v)
+        except _Hold as h:
+            self._hold_here(h.reason, h.status)
+
+    def _monitor(self, goal_p: Vec3, goal_v: Vec3) -> None:
+        opts = self.opts
+        assert self.clock is not None
         while True:
             self._sleep(MONITOR_PERIOD_S)
+            if self._process_stalled():
+                self._recover_from_stall(goal_p, goal_v)
+                continue
             now = self._now()
             for s in self._collect():
-                assert self.clock is not None
                 t = self.clock.stamp(s.autopilot_s, s.local_s)
                 cur_src = self._source_at(t)
                 if cur_src is not None and t <= cur_src.t_start_s + cur_src.duration_s:
                     p_plan = cur_src.sample_ned(np.array([t - cur_src.t_start_s]))[0][0]
-                    self.track.append((t, math.dist(s.position_ned_m, _vec(p_plan))))
+                    self.track.add(math.dist(s.position_ned_m, _vec(p_plan)))
             cur = self.link.state()
             src = self.legs[-1][1].source
             expected: Vec3 | None = None
             if cur.position_ned_m is not None and cur.position_local_s is not None:
-                assert self.clock is not None
                 t_s = self.clock.stamp(cur.position_autopilot_s, cur.position_local_s)
                 if t_s <= src.t_start_s + src.duration_s:
                     expected = _vec(src.sample_ned(np.array([t_s - src.t_start_s]))[0][0])
-            if self.streamer is not None and self.streamer.error is not None:
-                raise _Abort(Reason.LINK_LOST)
+            self._healthy_or_raise()
             d = decide(expected, cur, self.link.health(), self.replans, opts.limits)
             if d.action is Action.ABORT:
                 raise _Abort(d.reason)
             if d.action is Action.HOLD:
                 log.warning("watchdog: hold (%s, deviation %s m)", d.reason.value, d.deviation_m)
-                if cur.position_ned_m is not None:
-                    self._start_stream(HoldSource(cur.position_ned_m, self._yaw_now(cur).yaw_rad))
-                self.status = d.reason.value
-                self.message = f"watchdog held the vehicle: {d.reason.value}"
-                if d.reason is Reason.TELEMETRY_LOST:
-                    self._watch_silence()
-                return
+                raise _Hold(d.reason, d.reason.value)
             if d.action is Action.REPLAN:
                 log.warning("watchdog: replan (deviation %.2f m)", d.deviation_m or 0.0)
                 new = self._plan(cur, goal_p, goal_v, main=True)
+                self.replans += 1
                 if new.status != "infeasible":
+                    assert cur.position_ned_m is not None
+                    if self._below_floor(new, cur.position_ned_m[2]) is not None:
+                        raise _Hold(Reason.BELOW_FLOOR, Reason.BELOW_FLOOR.value)
                     nsrc = TrajectorySource(
                         new.trajectory, self._now(), self._yaw_now(cur), opts.frame
                     )
                     self.legs.append((nsrc.t_start_s, _Leg(nsrc, new)))
                     self._start_stream(nsrc)
                     src = nsrc
-                self.replans += 1
             t_end = src.t_start_s + src.duration_s
             if opts.hold_s is not None and now >= t_end + opts.hold_s:
                 return
+
+    def _hold_here(self, reason: Reason, status: str) -> None:
+        """Stop the plan, hold where the vehicle is (the stream keeps running)."""
+        cur = self.link.state()
+        if self.streamer is not None:
+            if cur.position_ned_m is not None and finite3(cur.position_ned_m):
+                hold = HoldSource(cur.position_ned_m, self._yaw_now(cur).yaw_rad)
+                self.streamer.resume(hold)
+            else:  # no (finite) position: keep holding the last setpoint sent
+                self.streamer.freeze()
+        self.status = status
+        self.message = f"watchdog held the vehicle: {status}"
+        if reason is Reason.TELEMETRY_LOST:
+            self._watch_silence()
 
     def _watch_silence(self) -> None:
         """Telemetry stopped: keep holding and watching until it returns or the link is lost
@@ -477,12 +883,21 @@ class _Flight:
         wall_deadline = time.monotonic() + self.opts.limits.heartbeat_timeout_s + 0.5
         while time.monotonic() < wall_deadline:
             self._sleep(MONITOR_PERIOD_S)
+            self._healthy_or_raise()
             h = self.link.health()
             d = decide(None, self.link.state(), h, self.replans, self.opts.limits)
             if d.action is Action.ABORT:
                 raise _Abort(d.reason)
             if h.telemetry_age_s <= self.opts.limits.telemetry_timeout_s:
                 return
+
+    def hold_until_interrupted(self) -> None:
+        while True:  # until Ctrl-C / SIGTERM
+            self._sleep(MONITOR_PERIOD_S)
+            self._collect()
+            self._check_engaged(self.link.state())
+            if self.streamer is not None and self.streamer.stalled:
+                self.streamer.resume()  # the goal hold is the same point: nothing ran ahead
 
     def _source_at(self, t: float) -> TrajectorySource | None:
         found = None
@@ -492,35 +907,50 @@ class _Flight:
         return found
 
     def hand_over(self) -> None:
-        """Stop streaming deliberately. PX4: Hold while the stream still runs, then stop."""
+        """Stop streaming deliberately. PX4: Hold while the stream still runs, then stop.
+
+        Completes whatever happens: further signals are deferred (SignalGuard), a second
+        KeyboardInterrupt or any error in a step is logged and the stream is still stopped."""
+        guard = self.guard.deferred() if self.guard is not None else _no_guard()
+        log.info("handing over")
+        with guard:
+            try:
+                self._hand_over_steps()
+            except KeyboardInterrupt:
+                log.warning("interrupted again during the hand-over: stopping the stream now")
+            except Exception as exc:
+                log.error("hand-over after the flight failed: %s", exc)
+            finally:
+                self.stop_stream()
+
+    def _hand_over_steps(self) -> None:
         link = self.link
-        try:
-            st = link.state()
-            if (
-                self.streamer is not None
-                and self.streamer.running
-                and st.position_ned_m is not None
-            ):
-                last = self.streamer.last_setpoint
-                pos = last.position_ned_m if last and last.position_ned_m else st.position_ned_m
-                self.streamer.source = HoldSource(pos, last.yaw_rad if last else None)
-            if self.engaged and st.in_guided_mode and link.kind is AutopilotKind.PX4:
-                link.set_mode(FlightMode.HOLD, self.opts.command_timeout_s)
-            elif self.streamer is not None and self.streamer.running:
-                self._sleep(0.1)  # ArduPilot: the last (position-only, zero velocity) target holds
-        except (LinkError, EngagementError) as exc:
-            log.error("hand-over after the flight failed: %s", exc)
-        finally:
-            self.stop_stream()
+        st = link.state()
+        streaming = self.streamer is not None and self.streamer.running
+        if self.streamer is not None and streaming:
+            last = self.streamer.last_setpoint
+            pos = last.position_ned_m if last and last.position_ned_m else st.position_ned_m
+            if finite3(pos):
+                assert pos is not None
+                self.streamer.resume(HoldSource(pos, last.yaw_rad if last else None))
+        if self.engaged and st.in_guided_mode and link.kind is AutopilotKind.PX4:
+            link.set_mode(FlightMode.HOLD, self.opts.command_timeout_s)
+        elif streaming:
+            self._sleep(0.1)  # ArduPilot: the last (position-only, zero velocity) target holds
 
     def stop_stream(self) -> None:
-        if self.streamer is not None:
-            self.streamer.stop()
-        self.link.stop_setpoints()
+        try:
+            if self.streamer is not None:
+                self.streamer.stop()
+        finally:
+            try:
+                self.link.stop_setpoints()
+            except Exception as exc:
+                log.error("stopping the backend's setpoints failed: %s", exc)
 
     # ------------------------------------------------------------------ summary
     def result(self) -> FlightResult:
-        summary = self._summary()
+        summary = strict_json_value(self._summary())
         code = STATUS_EXIT.get(self.status, EXIT_ABORTED)
         planned = np.zeros((0, 4))
         if self.legs:
@@ -540,58 +970,93 @@ class _Flight:
         )
         return FlightResult(summary, code, self.message, planned, flown, self.link.kind.value)
 
+    def limits_summary(self) -> dict[str, dict[str, Any]]:
+        opts = self.opts
+        src = opts.limit_sources
+
+        def lim(key: str, value: float | None, default_source: str) -> dict[str, Any]:
+            return {"value": value, "source": src.get(key, default_source if value is not None
+                                                          else "none")}  # fmt: skip
+
+        return {
+            "max_speed_m_s": lim("max_speed_m_s", opts.max_speed_m_s, "FlyOptions"),
+            "max_thrust_n": lim("max_thrust_n", opts.max_thrust_n, "FlyOptions"),
+            "max_tilt_deg": lim("max_tilt_deg", opts.max_tilt_deg, "FlyOptions"),
+            "min_altitude_m": {
+                "value": None if opts.allow_below else opts.min_altitude_m,
+                "source": src.get(
+                    "min_altitude_m", "--allow-below" if opts.allow_below else "default"
+                ),
+            },
+            "max_distance_m": {
+                "value": opts.max_distance_m,
+                "source": src.get("max_distance_m", "default"),
+            },
+        }
+
     def _summary(self) -> dict[str, Any]:
         stats = self.streamer.stats() if self.streamer is not None else None
-        nan = math.nan
         first = self.legs[0][1] if self.legs else None
         last = self.legs[-1][1] if self.legs else None
         s: dict[str, Any] = {
             "status": self.status,
-            "planned_duration_s": float(first.solution.duration_s) if first else nan,
-            "actual_duration_s": nan,
-            "cost": float(first.solution.cost) if first else nan,
-            "final_position_error_m": nan,
-            "final_velocity_error_m_s": nan,
-            "max_tracking_error_m": max((e for _, e in self.track), default=nan),
-            "rms_tracking_error_m": (
-                math.sqrt(sum(e * e for _, e in self.track) / len(self.track))
-                if self.track
-                else nan
-            ),
+            "planned_duration_s": float(first.solution.duration_s) if first else None,
+            "actual_duration_s": None,
+            "cost": float(first.solution.cost) if first else None,
+            "final_position_error_m": None,
+            "final_velocity_error_m_s": None,
+            "max_tracking_error_m": self.track.max if self.track.n else None,
+            "rms_tracking_error_m": self.track.rms,
             "setpoint_interval_s": stats.as_dict()
             if stats
-            else {"p50": nan, "p99": nan, "max": nan},
+            else {"p50": None, "p99": None, "max": None},
             "overruns": stats.overruns if stats else 0,
             "replans": self.replans,
+            "stalls": self.streamer.stalls if self.streamer is not None else 0,
+            "telemetry_rejected": int(getattr(self.link, "telemetry_rejected", 0)),
+            "limits": self.limits_summary(),
         }
-        if first is not None and last is not None and self.samples:
+        if self.disarmed_after_failure:
+            s["disarmed_after_failure"] = True
+        if first is not None and last is not None:
             t_begin = self.legs[0][0]
             t_end = last.source.t_start_s + last.source.duration_s
-            ts = np.array([t for t, _, _ in self.samples])
-            ps = np.array([p for _, p, _ in self.samples])
-            vs = np.array([v for _, _, v in self.samples])
-            if ts[0] <= t_end <= ts[-1]:
-                p_end = np.array([np.interp(t_end, ts, ps[:, i]) for i in range(3)])
-                v_end = np.array([np.interp(t_end, ts, vs[:, i]) for i in range(3)])
+            cap = self._end_capture
+            if cap is not None and cap[0] == t_end:
                 goal_p = np.array(last.source.goal_position_ned_m)
                 goal_v = np.array(last.source.goal_velocity_ned_m_s)
-                s["final_position_error_m"] = float(np.linalg.norm(p_end - goal_p))
-                s["final_velocity_error_m_s"] = float(np.linalg.norm(v_end - goal_v))
-                after = ts >= t_begin
-                dist = np.linalg.norm(ps - goal_p, axis=1)
-                within = np.nonzero(after & (dist <= ARRIVAL_TOLERANCE_M))[0]
-                if within.size:
-                    s["actual_duration_s"] = float(ts[within[0]] - t_begin)
-                elif np.any(after):
-                    idx = np.nonzero(after)[0]
-                    s["actual_duration_s"] = float(ts[idx[np.argmin(dist[idx])]] - t_begin)
+                s["final_position_error_m"] = float(np.linalg.norm(np.array(cap[1]) - goal_p))
+                s["final_velocity_error_m_s"] = float(np.linalg.norm(np.array(cap[2]) - goal_v))
+            if self._arrived_t is not None:
+                s["actual_duration_s"] = float(self._arrived_t - t_begin)
+            elif self._closest is not None and cap is not None:
+                s["actual_duration_s"] = float(self._closest[1] - t_begin)
         return s
 
 
-class _Abort(Exception):
-    def __init__(self, reason: Reason) -> None:
-        super().__init__(reason.value)
+class _Hold(Exception):
+    """The watchdog stopped the plan: hold where the vehicle is, then hand over."""
+
+    def __init__(self, reason: Reason, status: str) -> None:
+        super().__init__(status)
         self.reason = reason
+        self.status = status
+
+
+class _Preflight(Exception):
+    """The flight is refused before anything was commanded (status, message)."""
+
+    def __init__(self, status: str, message: str) -> None:
+        super().__init__(message)
+        self.status = status
+        self.message = message
+
+
+_ABORT_MESSAGES = {
+    Reason.PILOT_TAKEOVER: "the mode was changed by someone else: streaming stopped",
+    Reason.LINK_LOST: "autopilot link lost (no HEARTBEAT): streaming stopped",
+    Reason.DISARMED: "the vehicle was disarmed: streaming stopped",
+}
 
 
 def fly(
@@ -600,11 +1065,15 @@ def fly(
     *,
     vehicle: Any = None,
     on_phase: Callable[[str], None] | None = None,
+    guard: SignalGuard | None = None,
 ) -> FlightResult:
     """Fly ``opts`` on ``link`` (connected here, not closed). Raises
     :class:`~mavtraj.errors.EngagementError` / :class:`~mavtraj.errors.LinkError` when the
-    flight cannot start; once streaming, outcomes are reported in the result's status."""
+    flight cannot start (after disarming a vehicle mavtraj armed on the ground) and
+    :class:`~mavtraj.errors.InvalidInputError` for a goal or plan refused before anything was
+    commanded; once streaming, outcomes are reported in the result's status."""
     flight = _Flight(link, opts)
+    flight.guard = guard
     flight.vehicle = (
         vehicle
         if vehicle is not None
@@ -628,29 +1097,39 @@ def fly(
         flight.fly_plan(st)
         if flight.status == "ok" and opts.hold_s is None:
             phase("hold")
-            while True:  # until Ctrl-C
-                flight._sleep(MONITOR_PERIOD_S)
-                flight._collect()
-                flight._check_engaged(link.state())
+            flight.hold_until_interrupted()
         phase("handover")
         flight.hand_over()
+    except _Preflight as pf:
+        flight.stop_stream()
+        flight.status, flight.message = pf.status, pf.message
     except _Abort as ab:
-        flight.status = ab.reason.value
-        flight.stop_stream()  # at once, and command nothing: a pilot or a dead link owns it now
-        flight.message = {
-            Reason.PILOT_TAKEOVER: "the mode was changed by someone else: streaming stopped",
-            Reason.LINK_LOST: "autopilot link lost (no HEARTBEAT): streaming stopped",
-            Reason.DISARMED: "the vehicle was disarmed: streaming stopped",
-        }.get(ab.reason, f"flight aborted: {ab.reason.value}")
+        flight.status = ab.status
+        if ab.hand_over:
+            log.error("%s: handing over", flight.message or ab.status)
+            flight.hand_over()
+        else:
+            flight.stop_stream()  # at once, and command nothing: a pilot or a dead link owns it
+            flight.message = _ABORT_MESSAGES.get(ab.reason, f"flight aborted: {ab.reason.value}")
         log.error("%s", flight.message)
-    except KeyboardInterrupt:
-        flight.status = "interrupted"
-        flight.message = "interrupted: handed over and stopped streaming"
-        flight.hand_over()
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", signal.SIGINT)
+        flight.status = _SIGNAL_STATUS.get(signum, "interrupted")
+        flight.message = (
+            f"{signal.Signals(signum).name}: handed over and stopped streaming"
+            if flight.engaged
+            else f"{signal.Signals(signum).name}: stopped before engaging"
+        )
+        if flight.engaged:
+            flight.hand_over()
+        else:
+            flight.stop_stream()
+        flight.disarm_if_ours_on_ground()
     except BaseException:
         if flight.engaged:
             flight.hand_over()
         else:
             flight.stop_stream()
+        flight.disarm_if_ours_on_ground()
         raise
     return flight.result()

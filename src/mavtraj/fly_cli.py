@@ -1,10 +1,11 @@
 """``mavtraj fly`` and ``mavtraj demo``: fly a planned trajectory (PX4 offboard, ArduPilot GUIDED).
 
-Exit codes: 0 success; 2 bad input; 3 engagement refused (mode/arming refused or
+Exit codes: 0 success; 2 bad input (also a goal below the altitude floor or out of reach,
+refused before anything is commanded); 3 engagement refused (mode/arming refused or
 overridden, wrong --autopilot, disarmed without --arm); 4 link lost or no answer;
 5 pilot took over (mode changed or disarmed by someone else); 6 aborted by the watchdog
-(telemetry lost, deviation) or no feasible plan; 130 interrupted (Ctrl-C, after a clean
-hand-over).
+(telemetry lost, deviation) or no feasible plan; 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP (each
+after a clean hand-over and the summary).
 """
 
 from __future__ import annotations
@@ -18,14 +19,19 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from mavtraj.cli_paths import PLOT_EXTENSIONS, check_output_path
+from mavtraj.config import DEFAULT_PROFILE, load_vehicle, resolve_limits
 from mavtraj.errors import EngagementError, InvalidInputError, LinkError
 from mavtraj.fly import (
+    EXIT_BAD_INPUT,
     EXIT_LINK_LOST,
     EXIT_REFUSED,
+    MAX_TIMEOUT_S,
     FlightResult,
     FlyOptions,
+    SignalGuard,
     fly,
-    load_vehicle_ned_or_enu,
+    strict_json_value,
 )
 from mavtraj.link.base import AutopilotKind, AutopilotLink
 from mavtraj.setpoints import YawMode, YawPolicy
@@ -73,7 +79,24 @@ def _yaw(text: str, frame: str) -> YawPolicy:
     return YawPolicy(YawMode.FIXED, rad)
 
 
+def _seconds(flag: str, v: float | None, *, allow_zero: bool = False) -> None:
+    if v is None:
+        return
+    low_ok = v >= 0 if allow_zero else v > 0
+    if not (math.isfinite(v) and low_ok and v <= MAX_TIMEOUT_S):
+        low = ">= 0" if allow_zero else "> 0"
+        raise InvalidInputError(
+            f"{flag} must be finite, {low} and <= {MAX_TIMEOUT_S:g} s, got {v!r}"
+        )
+
+
 def make_link(args: argparse.Namespace, kind: AutopilotKind) -> AutopilotLink:
+    from mavtraj.link.mavlink_link import check_connection
+
+    try:
+        check_connection(args.connect)
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"--connect: {exc}") from None
     if args.backend == "mavsdk":
         if kind is not AutopilotKind.PX4:
             raise InvalidInputError("--backend mavsdk supports --autopilot px4 only")
@@ -94,57 +117,126 @@ def make_link(args: argparse.Namespace, kind: AutopilotKind) -> AutopilotLink:
     )
 
 
+def _finite_flag(flag: str, v: float | None, low: float, high: float) -> None:
+    if v is not None and not (math.isfinite(v) and low <= v <= high):
+        raise InvalidInputError(f"{flag} must be in [{low:g}, {high:g}], got {v!r}")
+
+
 def options_from_args(args: argparse.Namespace) -> FlyOptions:
     to = _floats(args.to, "--to", (3, 6))
-    if args.rate is not None and not 10.0 <= args.rate <= 100.0:
-        raise InvalidInputError(f"--rate must be in [10, 100] Hz, got {args.rate:g}")
-    vehicle = load_vehicle_ned_or_enu(args.vehicle, args.frame)
+    _finite_flag("--rate", args.rate, 10.0, 100.0)
+    _finite_flag("--takeoff-alt", args.takeoff_alt, 0.5, 100.0)
+    _finite_flag("--max-tilt", args.max_tilt, 5.0, 85.0)
+    _seconds("--duration", args.duration)
+    _seconds("--identify-timeout", args.identify_timeout)
+    _seconds("--ready-timeout", args.ready_timeout)
+    _seconds("--hold-s", args.hold_s, allow_zero=True)
+    for flag, name in (("--command-timeout", "command_timeout"),
+                       ("--takeoff-timeout", "takeoff_timeout")):  # fmt: skip
+        _seconds(flag, getattr(args, name, None))
+    min_alt = getattr(args, "min_altitude", 1.0)
+    max_dist = getattr(args, "max_distance", 1000.0)
+    _finite_flag("--min-altitude", min_alt, 0.0, 1e4)
+    _finite_flag("--max-distance", max_dist, 1e-3, 1e6)
+    profile = load_vehicle(args.vehicle) if args.vehicle else DEFAULT_PROFILE
+    limits = resolve_limits(
+        profile,
+        {"max_speed_m_s": args.max_speed, "max_thrust_n": args.max_thrust,
+         "max_tilt_deg": args.max_tilt},
+    )  # fmt: skip
+    sources = {k: v.source for k, v in limits.items()}
+    sources["min_altitude_m"] = (
+        "--allow-below"
+        if getattr(args, "allow_below", False)
+        else ("--min-altitude" if min_alt != 1.0 else "default")
+    )
+    sources["max_distance_m"] = "--max-distance" if max_dist != 1000.0 else "default"
+    extra: dict[str, Any] = {}
+    if getattr(args, "command_timeout", None) is not None:
+        extra["command_timeout_s"] = args.command_timeout
+    if getattr(args, "takeoff_timeout", None) is not None:
+        extra["takeoff_timeout_s"] = args.takeoff_timeout
     return FlyOptions(
         goal_position_m=(to[0], to[1], to[2]),
         goal_velocity_m_s=(to[3], to[4], to[5]) if len(to) == 6 else (0.0, 0.0, 0.0),
         frame=args.frame,
-        vehicle=vehicle,
+        vehicle=profile.vehicle("enu" if args.frame == "enu" else "ned"),
         arm=args.arm,
         takeoff_alt_m=args.takeoff_alt,
         duration_s=args.duration,
-        max_speed_m_s=args.max_speed,
-        max_thrust_n=args.max_thrust,
-        max_tilt_deg=args.max_tilt,
+        max_speed_m_s=limits["max_speed_m_s"].value,
+        max_thrust_n=limits["max_thrust_n"].value,
+        max_tilt_deg=limits["max_tilt_deg"].value,
         rate_hz=args.rate if args.rate is not None else DEFAULT_RATE_HZ,
         yaw=_yaw(args.yaw, args.frame),
         on_end=args.on_end,
         hold_s=args.hold_s if args.on_end == "handover" else None,
         ready_timeout_s=args.ready_timeout,
         identify_timeout_s=args.identify_timeout,
+        min_altitude_m=min_alt,
+        allow_below=bool(getattr(args, "allow_below", False)),
+        max_distance_m=max_dist,
+        limit_sources=sources,
+        **extra,
     )
 
 
-def _emit(args: argparse.Namespace, result: FlightResult) -> None:
+def check_outputs(args: argparse.Namespace) -> None:
+    """Every output path is checked before connecting (a flight's summary is not lost)."""
+    if getattr(args, "plot", None):
+        check_output_path("--plot", args.plot, PLOT_EXTENSIONS)
+    if getattr(args, "record", None):
+        check_output_path("--record", args.record)
+
+
+def _fmt(x: Any, spec: str, scale: float = 1.0) -> str:
+    return "n/a" if x is None else format(x * scale, spec)
+
+
+def _emit(args: argparse.Namespace, result: FlightResult) -> int:
+    """Print the summary first, then write the plot (a failing plot loses nothing)."""
+    rc = result.exit_code
+    s = result.summary
+    if args.json:
+        print(json.dumps(strict_json_value(s), indent=2, allow_nan=False), flush=True)
+    else:
+        iv = s["setpoint_interval_s"]
+        print(f"status                {s['status']}")
+        print(
+            f"planned / actual      {_fmt(s['planned_duration_s'], '.2f')} s / "
+            f"{_fmt(s['actual_duration_s'], '.2f')} s"
+        )
+        print(f"cost J                {_fmt(s['cost'], '.1f')}")
+        print(f"final position error  {_fmt(s['final_position_error_m'], '.3f')} m")
+        print(f"final velocity error  {_fmt(s['final_velocity_error_m_s'], '.3f')} m/s")
+        print(
+            f"tracking error        rms {_fmt(s['rms_tracking_error_m'], '.3f')} m, "
+            f"max {_fmt(s['max_tracking_error_m'], '.3f')} m"
+        )
+        print(
+            f"setpoint interval     p50 {_fmt(iv['p50'], '.2f', 1e3)} ms, "
+            f"p99 {_fmt(iv['p99'], '.2f', 1e3)} ms, max {_fmt(iv['max'], '.2f', 1e3)} ms; "
+            f"overruns {s['overruns']}; replans {s['replans']}"
+        )
+        lim = ", ".join(
+            f"{k} {_fmt(v['value'], 'g')} ({v['source']})" for k, v in s["limits"].items()
+        )
+        print(f"limits                {lim}", flush=True)
+    if result.exit_code != 0:
+        print(f"mavtraj fly: {result.message or s['status']}", file=sys.stderr)
+    rec = s.get("record")
+    if isinstance(rec, dict) and rec.get("error"):
+        print(f"mavtraj fly: recording failed (the flight went on): {rec['error']}",
+              file=sys.stderr)  # fmt: skip
     if getattr(args, "plot", None) and result.planned.size and result.flown.size:
         from mavtraj.flight_plot import plot_flight
 
-        plot_flight(result, args.plot)
-    if args.json:
-        print(json.dumps(result.summary, indent=2, allow_nan=True))
-    else:
-        s = result.summary
-        iv = s["setpoint_interval_s"]
-        print(f"status                {s['status']}")
-        durations = f"{s['planned_duration_s']:.2f} s / {s['actual_duration_s']:.2f} s"
-        print(f"planned / actual      {durations}")
-        print(f"cost J                {s['cost']:.1f}")
-        print(f"final position error  {s['final_position_error_m']:.3f} m")
-        print(f"final velocity error  {s['final_velocity_error_m_s']:.3f} m/s")
-        print(
-            f"tracking error        rms {s['rms_tracking_error_m']:.3f} m, "
-            f"max {s['max_tracking_error_m']:.3f} m"
-        )
-        print(
-            f"setpoint interval     p50 {iv['p50'] * 1e3:.2f} ms, p99 {iv['p99'] * 1e3:.2f} ms, "
-            f"max {iv['max'] * 1e3:.2f} ms; overruns {s['overruns']}; replans {s['replans']}"
-        )
-    if result.exit_code != 0:
-        print(f"mavtraj fly: {result.message or result.summary['status']}", file=sys.stderr)
+        try:
+            plot_flight(result, args.plot)
+        except Exception as exc:  # the summary is out; say why the plot is not
+            print(f"mavtraj fly: cannot write --plot {args.plot!r}: {exc}", file=sys.stderr)
+            rc = rc or EXIT_BAD_INPUT
+    return rc
 
 
 # The setpoint thread must get the GIL promptly when other threads (telemetry, an in-process
@@ -155,10 +247,12 @@ GIL_SWITCH_INTERVAL_S = 0.001
 def run_fly(args: argparse.Namespace, link: AutopilotLink | None = None) -> int:
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     opts = options_from_args(args)
+    check_outputs(args)
     kind = AutopilotKind(args.autopilot)
     link = link if link is not None else make_link(args, kind)
+    guard = SignalGuard().install()  # SIGTERM/SIGHUP like Ctrl-C; none during the hand-over
     try:
-        result = fly(link, opts)
+        result = fly(link, opts, guard=guard)
     except EngagementError as exc:
         print(f"mavtraj fly: engagement refused: {exc}", file=sys.stderr)
         return EXIT_REFUSED
@@ -166,9 +260,16 @@ def run_fly(args: argparse.Namespace, link: AutopilotLink | None = None) -> int:
         print(f"mavtraj fly: link: {exc}", file=sys.stderr)
         return EXIT_LINK_LOST
     finally:
-        link.close()
-    _emit(args, result)
-    return result.exit_code
+        try:
+            with guard.deferred():
+                record = getattr(link, "record_stats", lambda: None)
+                link.close()
+        finally:
+            guard.restore()
+    rec = record()
+    if rec is not None:
+        result.summary["record"] = rec
+    return _emit(args, result)
 
 
 def _add_fly_flags(p: argparse.ArgumentParser) -> None:
@@ -199,6 +300,18 @@ def _add_fly_flags(p: argparse.ArgumentParser) -> None:
                    help="wait this long for the autopilot's HEARTBEAT [s]")  # fmt: skip
     p.add_argument("--ready-timeout", type=float, default=90.0, metavar="S",
                    help="wait this long for a position estimate [s]")  # fmt: skip
+    p.add_argument("--command-timeout", type=float, metavar="S",
+                   help="wait this long for a command's confirmation [s] (default 6)")  # fmt: skip
+    p.add_argument("--takeoff-timeout", type=float, metavar="S",
+                   help="wait this long for the take-off altitude [s] (default 30)")  # fmt: skip
+    p.add_argument("--min-altitude", type=float, default=1.0, metavar="M",
+                   help="refuse goals and plans lower than this above home/the start "
+                   "[m] (default 1)")  # fmt: skip
+    p.add_argument("--allow-below", action="store_true",
+                   help="allow goals and plans below --min-altitude")  # fmt: skip
+    p.add_argument("--max-distance", type=float, default=1000.0, metavar="M",
+                   help="refuse goals farther than this from the vehicle [m] "
+                   "(default 1000)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--plot", metavar="FILE.png", help="write a planned-vs-flown plot")
 

@@ -5,6 +5,11 @@ a send that happens a full period or more after its deadline counts as an overru
 schedule skips to the next deadline still ahead (no burst of catch-up sends). The stream can
 run in the calling thread (:meth:`Streamer.run_for`, :meth:`Streamer.step`) or in its own
 thread (:meth:`Streamer.start_thread`) so that it never lapses while a command blocks.
+
+A gap longer than ``stall_hold_s`` between two sends (the process was stopped, the machine
+stalled) freezes the stream: it holds the last position sent instead of jumping ahead in
+the plan, until the owner has looked at the vehicle again and calls :meth:`Streamer.resume`.
+Memory is flat: the interval statistics keep the last :data:`INTERVAL_WINDOW` intervals.
 """
 
 from __future__ import annotations
@@ -12,6 +17,7 @@ from __future__ import annotations
 import logging
 import math
 import threading
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
@@ -19,10 +25,12 @@ from typing import Protocol
 import numpy as np
 
 from mavtraj.clock import Clock
-from mavtraj.errors import InvalidInputError
-from mavtraj.setpoints import Setpoint, SetpointSource
+from mavtraj.errors import InvalidInputError, LinkError
+from mavtraj.setpoints import HoldSource, Setpoint, SetpointSource
 
 __all__ = [
+    "INTERVAL_WINDOW",
+    "MAX_CONSECUTIVE_SEND_ERRORS",
     "MAX_RATE_HZ",
     "MIN_RATE_HZ",
     "IntervalStats",
@@ -41,6 +49,8 @@ class _Stopped(Exception):
 MIN_RATE_HZ = 10.0
 MAX_RATE_HZ = 100.0
 DEFAULT_RATE_HZ = 50.0
+INTERVAL_WINDOW = 65536  # intervals kept for the percentiles (~22 min at 50 Hz)
+MAX_CONSECUTIVE_SEND_ERRORS = 10  # then the stream stops with the error (0.2 s at 50 Hz)
 
 
 def validate_rate_hz(rate_hz: float) -> float:
@@ -73,7 +83,11 @@ class IntervalStats:
 
 
 class Streamer:
-    """Sends ``source.at(now)`` to ``sink`` every ``1/rate_hz`` seconds of ``clock`` time."""
+    """Sends ``source.at(now)`` to ``sink`` every ``1/rate_hz`` seconds of ``clock`` time.
+
+    ``stall_hold_s`` (clock seconds, None: off): after a gap this long between sends the
+    stream holds the last position sent until :meth:`resume`.
+    """
 
     def __init__(
         self,
@@ -81,7 +95,11 @@ class Streamer:
         source: SetpointSource,
         clock: Clock,
         rate_hz: float = DEFAULT_RATE_HZ,
+        stall_hold_s: float | None = None,
     ) -> None:
+        if stall_hold_s is not None and not (math.isfinite(stall_hold_s) and stall_hold_s > 0):
+            raise InvalidInputError(f"stall_hold_s must be > 0, got {stall_hold_s!r}")
+        self.stall_hold_s = stall_hold_s
         self.rate_hz = validate_rate_hz(rate_hz)
         self.period_s = 1.0 / self.rate_hz
         self._sink = sink
@@ -91,8 +109,14 @@ class Streamer:
         self._t0: float | None = None
         self._k = 0
         self._last_send: float | None = None
-        self._intervals: list[float] = []
+        self._intervals: deque[float] = deque(maxlen=INTERVAL_WINDOW)
+        self._max_interval = -math.inf
         self._overruns = 0
+        self._stalled = False
+        self._stall_source: SetpointSource = source
+        self._stalls = 0
+        self._send_errors = 0
+        self._consecutive_send_errors = 0
         self._count = 0
         self._last_setpoint: Setpoint | None = None
         self._stop = threading.Event()
@@ -125,6 +149,38 @@ class Streamer:
     def started_at_s(self) -> float | None:
         return self._t0
 
+    @property
+    def stalled(self) -> bool:
+        """True while the stream holds after a stall (until :meth:`resume`)."""
+        with self._lock:
+            return self._stalled
+
+    @property
+    def stalls(self) -> int:
+        with self._lock:
+            return self._stalls
+
+    @property
+    def send_errors(self) -> int:
+        with self._lock:
+            return self._send_errors
+
+    def freeze(self) -> None:
+        """Hold the last position sent (as after a stall) until :meth:`resume`."""
+        with self._lock:
+            last = self._last_setpoint
+            if self._stalled or last is None or last.position_ned_m is None:
+                return
+            self._stalled = True
+            self._stall_source = HoldSource(last.position_ned_m, last.yaw_rad)
+
+    def resume(self, source: SetpointSource | None = None) -> None:
+        """End a stall hold, optionally with a new source (e.g. a plan from the new state)."""
+        with self._lock:
+            if source is not None:
+                self._source = source
+            self._stalled = False
+
     # --- the loop ---
     def step(self) -> Setpoint:
         """Wait for the next deadline, sample the source at the send time, send."""
@@ -151,12 +207,42 @@ class Streamer:
             log.debug("setpoint %d overran its deadline by %.1f ms", self._k, late * 1e3)
         self._k += 1
         with self._lock:
-            src = self._source
+            gap = None if self._last_send is None else t - self._last_send
+            if (
+                self.stall_hold_s is not None
+                and gap is not None
+                and not gap <= self.stall_hold_s
+                and not self._stalled
+                and self._last_setpoint is not None
+                and self._last_setpoint.position_ned_m is not None
+            ):
+                # The process (or machine) stalled: the plan has run ahead of the vehicle.
+                # Hold what was last sent until the owner has decided (resume()).
+                self._stalled = True
+                self._stalls += 1
+                self._stall_source = HoldSource(
+                    self._last_setpoint.position_ned_m, self._last_setpoint.yaw_rad
+                )
+                log.warning("setpoint stream stalled %.2f s: holding the last setpoint", gap)
+            src = self._stall_source if self._stalled else self._source
         sp = src.at(t)
-        self._sink.send_setpoint(sp)
+        try:
+            self._sink.send_setpoint(sp)
+        except LinkError as exc:
+            with self._lock:
+                self._send_errors += 1
+                self._consecutive_send_errors += 1
+                n = self._consecutive_send_errors
+            if n == 1:
+                log.warning("setpoint not sent: %s", exc)
+            if n >= MAX_CONSECUTIVE_SEND_ERRORS:
+                raise
+            return sp
         with self._lock:
-            if self._last_send is not None:
-                self._intervals.append(t - self._last_send)
+            self._consecutive_send_errors = 0
+            if gap is not None:
+                self._intervals.append(gap)
+                self._max_interval = max(self._max_interval, gap)
             self._last_send = t
             self._count += 1
             self._last_setpoint = sp
@@ -213,7 +299,7 @@ class Streamer:
     def stats(self) -> IntervalStats:
         with self._lock:
             iv = np.asarray(self._intervals, dtype=np.float64)
-            overruns, count = self._overruns, self._count
+            overruns, count, mx = self._overruns, self._count, self._max_interval
         if iv.size == 0:
             return IntervalStats(count, overruns, math.nan, math.nan, math.nan)
         return IntervalStats(
@@ -221,11 +307,12 @@ class Streamer:
             overruns=overruns,
             p50_s=float(np.percentile(iv, 50)),
             p99_s=float(np.percentile(iv, 99)),
-            max_s=float(iv.max()),
+            max_s=float(mx),
         )
 
     def reset_stats(self) -> None:
         with self._lock:
             self._intervals.clear()
+            self._max_interval = -math.inf
             self._overruns = 0
             self._last_send = None

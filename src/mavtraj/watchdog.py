@@ -2,6 +2,9 @@
 
 No sockets, no clock: the caller passes the planned position at the telemetry sample's time,
 and the watchdog answers continue / replan / hold / abort with a reason.
+
+Every comparison is written so that NaN fails safe: non-finite telemetry (a position or
+velocity with NaN/inf, NaN ages) is telemetry lost, never CONTINUE.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from dataclasses import dataclass
 from mavtraj.errors import InvalidInputError
 from mavtraj.link.base import LinkHealth, VehicleState
 
-__all__ = ["Action", "Decision", "Reason", "WatchdogLimits", "decide"]
+__all__ = ["Action", "Decision", "Reason", "WatchdogLimits", "decide", "finite3"]
 
 Vec3 = tuple[float, float, float]
 
@@ -33,6 +36,14 @@ class Reason(enum.Enum):
     DISARMED = "disarmed"
     DEVIATION = "deviation"  # tracking error above the replan threshold
     LARGE_DEVIATION = "large_deviation"  # tracking error beyond what a replan should fix
+    INVALID_PLAN = "invalid_plan"  # the planned position is not finite (never fly it)
+    BELOW_FLOOR = "below_floor"  # a replan would dip below the altitude floor
+    STREAM_FAILED = "stream_failed"  # the setpoint/heartbeat thread died (an internal error)
+
+
+def finite3(v: Vec3 | None) -> bool:
+    """True for three finite numbers (NaN/inf and None are not)."""
+    return v is not None and len(v) == 3 and all(math.isfinite(x) for x in v)
 
 
 @dataclass(frozen=True, slots=True)
@@ -93,14 +104,21 @@ def decide(
         return Decision(Action.ABORT, Reason.PILOT_TAKEOVER)
     if not state.armed:
         return Decision(Action.ABORT, Reason.DISARMED)
-    if telemetry_stale or state.position_ned_m is None:
+    if (
+        telemetry_stale
+        or not finite3(state.position_ned_m)
+        or (state.velocity_ned_m_s is not None and not finite3(state.velocity_ned_m_s))
+    ):
         return Decision(Action.HOLD, Reason.TELEMETRY_LOST)
     if expected_position_ned_m is None:
         return Decision(Action.CONTINUE, Reason.NOMINAL)
+    if not finite3(expected_position_ned_m):
+        return Decision(Action.HOLD, Reason.INVALID_PLAN)
+    assert state.position_ned_m is not None
     dev = math.dist(state.position_ned_m, expected_position_ned_m)
-    if dev > limits.hold_deviation_m:
+    if not dev <= limits.hold_deviation_m:  # NaN included
         return Decision(Action.HOLD, Reason.LARGE_DEVIATION, dev)
-    if dev > limits.replan_deviation_m:
+    if not dev <= limits.replan_deviation_m:
         if replans_done < limits.max_replans:
             return Decision(Action.REPLAN, Reason.DEVIATION, dev)
         return Decision(Action.HOLD, Reason.DEVIATION, dev)

@@ -43,9 +43,11 @@ def test_time_sync_restarts_after_autopilot_reboot():
     sync = TimeSync(refit_every=1)
     for i in range(20):
         sync.observe(500.0 + 0.02 * i, 1.0 + 0.02 * i)
-    sync.observe(0.5, 1.5)  # rebooted: stamp went back
+    for k in range(TimeSync.REBOOT_CONFIRM_SAMPLES):  # rebooted: stamps went back, consistently
+        sync.observe(0.5 + 0.02 * k, 1.5 + 0.02 * k)
     offset, rate = sync.estimate()
-    assert offset + rate * 1.5 == pytest.approx(0.5)
+    assert offset + rate * 1.54 == pytest.approx(0.54)
+    assert sync.reboots == 1 and sync.rejected == 0
 
 
 def test_autopilot_clock_follows_sync_and_is_monotonic():

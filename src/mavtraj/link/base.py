@@ -149,6 +149,10 @@ class AutopilotLink(ABC):
     @abstractmethod
     def arm(self, timeout_s: float) -> None: ...
 
+    def disarm(self, timeout_s: float) -> None:
+        """Disarm (not forced: autopilots refuse it in the air) and wait for confirmation."""
+        raise NotImplementedError(f"{type(self).__name__} cannot disarm")
+
     @abstractmethod
     def takeoff(self, altitude_m: float, timeout_s: float) -> None:
         """ArduPilot: MAV_CMD_NAV_TAKEOFF to ``altitude_m`` above home (returns once accepted)."""

@@ -10,9 +10,11 @@ confirmed from the autopilot's HEARTBEAT, never from the ACK alone.
 from __future__ import annotations
 
 import contextlib
+import errno
 import logging
 import math
 import os
+import socket
 import threading
 import time
 from collections import deque
@@ -45,7 +47,7 @@ from mavtraj.link.base import (
 from mavtraj.link.tlog import TlogWriter
 from mavtraj.setpoints import Setpoint, type_mask
 
-__all__ = ["ClockMode", "MavlinkLink", "px4_mode_name"]
+__all__ = ["ClockMode", "MavlinkLink", "check_connection", "px4_mode_name"]
 
 log = logging.getLogger(__name__)
 M = mavutil.mavlink
@@ -94,6 +96,82 @@ _TELEMETRY_RATES_HZ = {
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 2.0,
     M.MAVLINK_MSG_ID_SYSTEM_TIME: 2.0,
 }
+
+
+_NET_SCHEMES = ("udpin", "udpout", "udp", "udpbcast", "tcp", "tcpin")
+_LISTEN_SCHEMES = ("udpin", "udp", "tcpin")
+_CONNECTION_FORMS = (
+    "udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT or a serial device"
+)
+
+
+def check_connection(connection: str) -> tuple[str, str, int | None]:
+    """Validate a pymavlink connection string before anything is opened.
+
+    Returns ``(scheme, host_or_device, port)``; scheme ``"serial"`` for a device path (port
+    None). Raises :class:`InvalidInputError` naming the string and what is wrong with it.
+    """
+    if not isinstance(connection, str) or not connection.strip():
+        raise InvalidInputError(f"connection {connection!r}: expected {_CONNECTION_FORMS}")
+    scheme, sep, rest = connection.partition(":")
+    if sep and scheme in _NET_SCHEMES:
+        host, sep2, port_text = rest.rpartition(":")
+    elif sep and not connection.startswith(("/", ".")) and connection.count(":") == 1:
+        scheme, host, sep2, port_text = "udp", scheme, ":", rest  # HOST:PORT: UDP input
+    else:
+        if not os.path.exists(connection):
+            raise InvalidInputError(
+                f"connection {connection!r}: no such serial device (expected {_CONNECTION_FORMS})"
+            )
+        return "serial", connection, None
+    if not sep2 or not host:
+        raise InvalidInputError(f"connection {connection!r}: expected {scheme}:HOST:PORT")
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise InvalidInputError(
+            f"connection {connection!r}: port {port_text!r} is not a number"
+        ) from None
+    low = 0 if scheme in _LISTEN_SCHEMES else 1
+    if not low <= port <= 65535:
+        raise InvalidInputError(f"connection {connection!r}: port {port} is outside [{low}, 65535]")
+    return scheme, host, port
+
+
+def _refuse_taken_udp_port(host: str, port: int, connection: str) -> None:
+    """pymavlink binds udpin with SO_REUSEADDR, so a second listener on the same port would
+    start and share (or steal) the traffic: probe with a plain bind first and refuse."""
+    if port == 0:
+        return
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.bind((host, port))
+        except OSError as exc:
+            if exc.errno == errno.EADDRINUSE:
+                raise InvalidInputError(
+                    f"connection {connection!r}: UDP port {port} is already in use "
+                    "(another mavtraj or ground station listens there)"
+                ) from None
+            raise LinkError(f"cannot open {connection!r}: {exc}") from None
+
+
+class _SendErrorTrap:
+    """Wraps pymavlink's UDP socket: ``mavudp.write`` swallows ``socket.error``, so a failed
+    send would never be seen; the trap keeps the error for :meth:`MavlinkLink._send`."""
+
+    def __init__(self, sock: Any) -> None:
+        self._sock = sock
+        self.error: OSError | None = None
+
+    def sendto(self, *args: Any) -> Any:
+        try:
+            return self._sock.sendto(*args)
+        except OSError as exc:
+            self.error = exc
+            raise
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._sock, name)
 
 
 class ClockMode:
@@ -223,6 +301,10 @@ class MavlinkLink(AutopilotLink):
         self._pos_rate = _Rate()
         self._setpoints_sent = 0
         self._recv_error: BaseException | None = None
+        self._thread_error: BaseException | None = None
+        self._telemetry_rejected = 0
+        self._send_trap: _SendErrorTrap | None = None
+        self._timesync_sent: deque[int] = deque(maxlen=8)
         self._positions: deque[PositionSample] = deque(maxlen=20000)
 
     # ------------------------------------------------------------------ transport
@@ -235,6 +317,9 @@ class MavlinkLink(AutopilotLink):
     def connect(self) -> None:
         if self._conn is not None:
             return
+        scheme, host, port = check_connection(self._connection)
+        if scheme in ("udpin", "udp") and port is not None:
+            _refuse_taken_udp_port(host, port, self._connection)
         try:
             self._conn = mavutil.mavlink_connection(
                 self._connection,
@@ -245,10 +330,20 @@ class MavlinkLink(AutopilotLink):
                 autoreconnect=False,
                 retries=2,
             )
-        except (OSError, ValueError) as exc:
+        except Exception as exc:  # OSError, serial.SerialException, OverflowError, ...
             raise LinkError(f"cannot open {self._connection!r}: {exc}") from exc
+        port_obj = getattr(self._conn, "port", None)
+        if isinstance(self._conn, mavutil.mavudp) and port_obj is not None:
+            self._send_trap = _SendErrorTrap(port_obj)
+            self._conn.port = self._send_trap
         if self._record_path is not None:
-            self._recorder = TlogWriter(self._record_path)
+            try:
+                self._recorder = TlogWriter(self._record_path)
+            except LinkError:
+                with contextlib.suppress(Exception):
+                    self._conn.close()
+                self._conn = None
+                raise
         self._t_open = self._mono()
         for target, name in ((self._recv_loop, "recv"), (self._heartbeat_loop, "heartbeat")):
             th = threading.Thread(target=target, name=f"mavtraj-link-{name}", daemon=True)
@@ -275,30 +370,63 @@ class MavlinkLink(AutopilotLink):
         if conn is None:
             raise LinkError("link is not open")
         with self._send_lock:
+            trap = self._send_trap
             try:
                 conn.mav.send(msg)
             except OSError as exc:
                 raise LinkError(f"send failed on {self._connection!r}: {exc}") from exc
-            if self._recorder is not None:
-                self._recorder.write(msg.get_msgbuf())
+            if trap is not None and trap.error is not None:
+                err, trap.error = trap.error, None
+                raise LinkError(f"send failed on {self._connection!r}: {err}") from err
+        recorder = self._recorder
+        if recorder is not None:  # queued: the writer thread does the I/O
+            recorder.write(msg.get_msgbuf())
+
+    @property
+    def thread_error(self) -> BaseException | None:
+        """An unexpected error that stopped the heartbeat or receive thread (else None)."""
+        return self._thread_error
+
+    @property
+    def telemetry_rejected(self) -> int:
+        """LOCAL_POSITION_NED samples ignored because a field was not finite."""
+        with self._cv:
+            return self._telemetry_rejected
+
+    def record_stats(self) -> dict[str, object] | None:
+        """What the --record tlog writer did (None when not recording)."""
+        return self._recorder.stats() if self._recorder is not None else None
 
     def _heartbeat_loop(self) -> None:
-        next_t = self._mono()
-        while not self._stop.is_set():
-            try:
-                self._send(
-                    self._conn.mav.heartbeat_encode(
-                        M.MAV_TYPE_ONBOARD_CONTROLLER,
-                        M.MAV_AUTOPILOT_INVALID,
-                        0,
-                        0,
-                        M.MAV_STATE_ACTIVE,
+        try:
+            next_t = self._mono()
+            while not self._stop.is_set():
+                conn = self._conn
+                if conn is None:
+                    return
+                try:
+                    self._send(
+                        conn.mav.heartbeat_encode(
+                            M.MAV_TYPE_ONBOARD_CONTROLLER,
+                            M.MAV_AUTOPILOT_INVALID,
+                            0,
+                            0,
+                            M.MAV_STATE_ACTIVE,
+                        )
                     )
-                )
-            except (LinkError, AttributeError) as exc:
-                log.debug("heartbeat not sent: %s", exc)
-            next_t += HEARTBEAT_PERIOD_S
-            self._stop.wait(max(0.0, next_t - self._mono()))
+                    if self._ident is not None:
+                        # TIMESYNC request: the answer gives the autopilot's clock offset
+                        # (PX4 Timesync, ArduPilot GCS_MAVLINK::handle_timesync).
+                        ts1 = int(self._mono() * 1e9)
+                        self._timesync_sent.append(ts1)
+                        self._send(conn.mav.timesync_encode(0, ts1))
+                except LinkError as exc:
+                    log.debug("heartbeat not sent: %s", exc)
+                next_t += HEARTBEAT_PERIOD_S
+                self._stop.wait(max(0.0, next_t - self._mono()))
+        except Exception as exc:  # the flight must hear of it: hand over
+            self._thread_error = exc
+            log.error("heartbeat thread stopped by an error: %r", exc)
 
     def _recv_loop(self) -> None:
         while not self._stop.is_set():
@@ -307,7 +435,7 @@ class MavlinkLink(AutopilotLink):
                 return
             try:
                 msg = conn.recv_match(blocking=True, timeout=_RECV_POLL_S)
-            except (OSError, ValueError) as exc:
+            except Exception as exc:  # OSError, ValueError, struct.error, ... from pymavlink
                 if self._stop.is_set():
                     return
                 log.debug("receive error: %s", exc)
@@ -368,6 +496,14 @@ class MavlinkLink(AutopilotLink):
                 self._custom_mode = msg.custom_mode
                 self._cv.notify_all()
             elif mtype == "LOCAL_POSITION_NED":
+                fields = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+                if not all(math.isfinite(x) for x in fields):
+                    # Non-finite telemetry is no telemetry: the sample is not taken, so the
+                    # watchdog sees it as lost (stale) and holds.
+                    self._telemetry_rejected += 1
+                    if self._telemetry_rejected == 1:
+                        log.warning("non-finite LOCAL_POSITION_NED ignored: %s", fields)
+                    return
                 self._pos = (msg.x, msg.y, msg.z)
                 self._vel = (msg.vx, msg.vy, msg.vz)
                 self._pos_local = now
@@ -387,6 +523,8 @@ class MavlinkLink(AutopilotLink):
                 self._cv.notify_all()
             elif mtype == "EKF_STATUS_REPORT":
                 self._ekf_flags = msg.flags
+            elif mtype == "TIMESYNC" and msg.tc1 != 0 and msg.ts1 in self._timesync_sent:
+                self.sync.observe_roundtrip(msg.tc1 / 1e9, msg.ts1 / 1e9, now)
 
     def _wait_for(self, pred: Callable[[], bool], timeout_s: float) -> bool:
         deadline = self._mono() + timeout_s
@@ -482,7 +620,9 @@ class MavlinkLink(AutopilotLink):
                 rate = 1.0 if fit is None else fit[1]
                 mode = ClockMode.AUTOPILOT if abs(rate - 1.0) > 0.02 else ClockMode.WALL
                 log.info("autopilot clock runs at %.3f x real time: using the %s clock", rate, mode)
-            self._clock = AutopilotClock(self.sync) if mode == ClockMode.AUTOPILOT else WallClock()
+            self._clock = (
+                AutopilotClock(self.sync) if mode == ClockMode.AUTOPILOT else WallClock(self.sync)
+            )
         return self._clock
 
     def wait_ready(self, timeout_s: float) -> VehicleState:
@@ -652,6 +792,37 @@ class MavlinkLink(AutopilotLink):
         if armed():
             return
         raise self._refusal("arming", last, t0)
+
+    def disarm(self, timeout_s: float = 5.0) -> None:
+        """Disarm (MAV_CMD_COMPONENT_ARM_DISARM 0, not forced) and wait for HEARTBEAT.
+
+        Only used on the ground after mavtraj itself armed and the engagement failed; the
+        autopilot refuses it in the air (neither PX4 nor ArduPilot disarm a flying vehicle
+        without the force magic number, which mavtraj never sends)."""
+        t0 = self._mono()
+        deadline = t0 + timeout_s
+        last = M.MAV_RESULT_ACCEPTED
+
+        def disarmed() -> bool:
+            return not self._base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+
+        while self._mono() < deadline:
+            if disarmed():
+                return
+            last = self.command(
+                M.MAV_CMD_COMPONENT_ARM_DISARM,
+                (0, 0, 0, 0, 0, 0, 0),
+                timeout_s=min(3.0, max(deadline - self._mono(), 0.5)),
+            )
+            if last in (M.MAV_RESULT_DENIED, M.MAV_RESULT_UNSUPPORTED, M.MAV_RESULT_FAILED):
+                raise self._refusal("disarming", last, t0)
+            wait = min(1.5 * HEARTBEAT_PERIOD_S, max(0.0, deadline - self._mono()))
+            if self._wait_for(disarmed, wait):
+                log.info("disarmed (confirmed by HEARTBEAT)")
+                return
+        if disarmed():
+            return
+        raise self._refusal("disarming", last, t0)
 
     def takeoff(self, altitude_m: float, timeout_s: float = 5.0) -> None:
         if not (math.isfinite(altitude_m) and altitude_m > 0):

@@ -152,6 +152,8 @@ class MavsdkLink(AutopilotLink):
         now = time.monotonic()
         p = (float(pv.position.north_m), float(pv.position.east_m), float(pv.position.down_m))
         v = (float(pv.velocity.north_m_s), float(pv.velocity.east_m_s), float(pv.velocity.down_m_s))
+        if not all(math.isfinite(x) for x in (*p, *v)):
+            return  # non-finite telemetry is no telemetry: the watchdog sees it stale
         with self._lock:
             self._pos, self._vel, self._pos_local = p, v, now
             self._positions.append(PositionSample(None, now, p, v))
@@ -302,6 +304,20 @@ class MavsdkLink(AutopilotLink):
                 return
             time.sleep(0.02)
         raise EngagementError(f"arming accepted but not armed after {timeout_s:g} s")
+
+    def disarm(self, timeout_s: float = 5.0) -> None:
+        from mavsdk.plugins.action import ActionError
+
+        try:
+            self._action.disarm()
+        except ActionError as exc:
+            raise EngagementError(f"disarming refused (MAVSDK): {exc}") from exc
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if not self._telemetry.armed():
+                return
+            time.sleep(0.02)
+        raise EngagementError(f"disarming accepted but still armed after {timeout_s:g} s")
 
     def takeoff(self, altitude_m: float, timeout_s: float = 5.0) -> None:
         raise EngagementError("the MAVSDK backend takes off through offboard setpoints (PX4)")
