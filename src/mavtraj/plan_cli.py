@@ -12,13 +12,25 @@ from typing import Any
 
 import numpy as np
 
-from mavtraj.config import Frame, VehicleProfile, load_vehicle
+from mavtraj.cli_paths import PLOT_EXTENSIONS, check_output_path
+from mavtraj.config import Frame, VehicleProfile, check_vehicle_value, load_vehicle, resolve_limits
 from mavtraj.errors import InvalidInputError
+from mavtraj.fly import strict_json_value
 from mavtraj.solver import BoundaryState, Problem, Solution, Vehicle, solve
 
-__all__ = ["add_parser", "parse_floats"]
+__all__ = ["add_parser", "check_problem_dict", "parse_floats"]
 
 EXIT_INFEASIBLE = 1
+
+# Sane bounds of the plan's inputs: far beyond any hovering vehicle's flight, small enough that
+# the closed form stays finite (1e300 m or a 1e-300 s flight is a typo, not a plan).
+MAX_POSITION_M = 1e7
+MAX_SPEED_INPUT_M_S = 1e4
+MAX_WIND_M_S = 200.0
+MIN_DURATION_S = 1e-3
+MAX_DURATION_S = 1e6
+MAX_PARETO_POINTS = 10_000
+MAX_TIME_WEIGHT = 1e12
 
 
 def parse_floats(flag: str, text: str, sizes: tuple[int, ...]) -> tuple[float, ...]:
@@ -41,8 +53,96 @@ def parse_floats(flag: str, text: str, sizes: tuple[int, ...]) -> tuple[float, .
 
 def _state(flag: str, text: str) -> BoundaryState:
     x = parse_floats(flag, text, (3, 6))
+    for i, value in enumerate(x):
+        bound = MAX_POSITION_M if i < 3 else MAX_SPEED_INPUT_M_S
+        if abs(value) > bound:
+            what = "position" if i < 3 else "velocity"
+            raise InvalidInputError(
+                f"{flag} item {i} ({what}) must be within ±{bound:g}, got {value!r}"
+            )
     v = (x[3], x[4], x[5]) if len(x) == 6 else (0.0, 0.0, 0.0)
     return BoundaryState((x[0], x[1], x[2]), v)
+
+
+def _number(where: str, x: Any, *, optional: bool = False) -> float | None:
+    if x is None and optional:
+        return None
+    if isinstance(x, bool) or not isinstance(x, int | float):
+        raise InvalidInputError(f"{where} must be a number, got {x!r}")
+    try:
+        v = float(x)
+    except OverflowError:
+        raise InvalidInputError(f"{where} must be finite, got {x!r}") from None
+    if not math.isfinite(v):
+        raise InvalidInputError(f"{where} must be finite, got {x!r}")
+    return v
+
+
+def _vector(where: str, x: Any, bound: float) -> None:
+    if not isinstance(x, list) or len(x) != 3:
+        raise InvalidInputError(f"{where} must be a list of 3 numbers, got {x!r}")
+    for i, v in enumerate(x):
+        value = _number(f"{where}[{i}]", v)
+        assert value is not None
+        if abs(value) > bound:
+            raise InvalidInputError(f"{where}[{i}] must be within ±{bound:g}, got {v!r}")
+
+
+def check_problem_dict(data: Any, where: str = "--problem") -> dict[str, Any]:
+    """Validate the shape and types of a ``--problem`` document (what ``--json`` dumps, or its
+    ``problem`` member); returns the problem object. Errors name the field and value."""
+    if not isinstance(data, dict):
+        raise InvalidInputError(f"{where}: the top level must be a JSON object, got {data!r:.80}")
+    prob = data.get("problem", data)
+    if not isinstance(prob, dict):
+        raise InvalidInputError(f"{where}: 'problem' must be an object, got {prob!r:.80}")
+    for end in ("start", "goal"):
+        st = prob.get(end)
+        if not isinstance(st, dict):
+            raise InvalidInputError(f"{where}: {end} must be an object, got {st!r:.80}")
+        unknown = set(st) - {"position_m", "velocity_m_s"}
+        if unknown:
+            raise InvalidInputError(f"{where}: unknown key {end}.{sorted(unknown)[0]}")
+        _vector(f"{where}: {end}.position_m", st.get("position_m"), MAX_POSITION_M)
+        if "velocity_m_s" in st:
+            _vector(f"{where}: {end}.velocity_m_s", st["velocity_m_s"], MAX_SPEED_INPUT_M_S)
+    veh = prob.get("vehicle")
+    if not isinstance(veh, dict):
+        raise InvalidInputError(f"{where}: vehicle must be an object, got {veh!r:.80}")
+    for key, cfg in (("mass_kg", "mass_kg"), ("drag_kg_s", "drag_kg_s"),
+                     ("time_weight", "time_weight")):  # fmt: skip
+        if key in veh or key == "mass_kg":
+            check_vehicle_value(cfg, veh.get(key), f"{where}: vehicle.{key}")
+    for key, bound in (("gravity_m_s2", 100.0), ("wind_m_s", MAX_WIND_M_S)):
+        if key in veh:
+            _vector(f"{where}: vehicle.{key}", veh[key], bound)
+    aero = veh.get("aero")
+    if aero is not None:
+        if not isinstance(aero, dict):
+            raise InvalidInputError(f"{where}: vehicle.aero must be an object or null")
+        for key in ("drag_coefficient", "length_m", "air_density_kg_m3"):
+            check_vehicle_value(key, aero.get(key), f"{where}: vehicle.aero.{key}")
+    dur = _number(f"{where}: duration_s", prob.get("duration_s"), optional=True)
+    if dur is not None and not MIN_DURATION_S <= dur <= MAX_DURATION_S:
+        raise InvalidInputError(
+            f"{where}: duration_s must be in [{MIN_DURATION_S:g}, {MAX_DURATION_S:g}] s, "
+            f"got {dur!r}"
+        )
+    for key, cfg in (("max_speed_m_s", "max_speed_m_s"), ("max_thrust_n", "max_thrust_n"),
+                     ("max_tilt_deg", "max_tilt_deg")):  # fmt: skip
+        if prob.get(key) is not None:
+            check_vehicle_value(cfg, prob[key], f"{where}: {key}")
+    if "long_haul_tol_m" in prob:
+        tol = _number(f"{where}: long_haul_tol_m", prob["long_haul_tol_m"])
+        assert tol is not None
+        if not 0.0 < tol <= 1e3:
+            raise InvalidInputError(f"{where}: long_haul_tol_m must be in (0, 1000], got {tol!r}")
+    method = prob.get("method", "auto")
+    if method not in ("auto", "exact", "long_haul"):
+        raise InvalidInputError(
+            f"{where}: method must be 'auto', 'exact' or 'long_haul', got {method!r:.40}"
+        )
+    return prob
 
 
 def add_parser(sub: Any) -> None:
@@ -108,6 +208,21 @@ def _profile(args: argparse.Namespace) -> VehicleProfile:
         ("drag", "drag_kg_s"),
         ("time_weight", "time_weight"),
         ("gravity", "gravity_m_s2"),
+        ("drag_coefficient", "drag_coefficient"),
+        ("length", "length_m"),
+        ("air_density", "air_density_kg_m3"),
+        ("max_speed", "max_speed_m_s"),
+        ("max_thrust", "max_thrust_n"),
+        ("max_tilt", "max_tilt_deg"),
+    ):
+        v = getattr(args, flag)
+        if v is not None:  # the profile's bounds, named by the flag (--gravity -9.81 is refused)
+            check_vehicle_value(key, v, "--" + flag.replace("_", "-"))
+    for flag, key in (
+        ("mass", "mass_kg"),
+        ("drag", "drag_kg_s"),
+        ("time_weight", "time_weight"),
+        ("gravity", "gravity_m_s2"),
         ("drag_model", "drag_model"),
         ("drag_coefficient", "drag_coefficient"),
         ("length", "length_m"),
@@ -129,15 +244,39 @@ def _profile(args: argparse.Namespace) -> VehicleProfile:
 def _problem(args: argparse.Namespace) -> tuple[Problem, VehicleProfile | None]:
     if args.problem:
         try:
-            data = json.loads(Path(args.problem).read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError) as exc:
+            raw = Path(args.problem).read_bytes()
+        except OSError as exc:
+            raise InvalidInputError(f"--problem {args.problem!r}: {exc.strerror}") from None
+        try:
+            data = json.loads(raw.decode("utf-8"))
+        except UnicodeDecodeError as exc:
+            raise InvalidInputError(
+                f"--problem {args.problem!r}: not UTF-8 text (byte {exc.start})"
+            ) from None
+        except (json.JSONDecodeError, RecursionError) as exc:
+            raise InvalidInputError(f"--problem {args.problem!r}: not JSON: {exc}") from None
+        prob = check_problem_dict(data, f"--problem {args.problem!r}")
+        try:
+            return Problem.from_dict(prob), None
+        except (TypeError, ValueError, AttributeError, KeyError) as exc:
             raise InvalidInputError(f"--problem {args.problem!r}: {exc}") from None
-        return Problem.from_dict(data.get("problem", data)), None
     if not args.start or not args.goal:
         raise InvalidInputError("give --from and --to (or --problem FILE.json)")
+    if args.duration is not None and not (
+        math.isfinite(args.duration) and MIN_DURATION_S <= args.duration <= MAX_DURATION_S
+    ):
+        raise InvalidInputError(
+            f"--duration must be in [{MIN_DURATION_S:g}, {MAX_DURATION_S:g}] s, "
+            f"got {args.duration!r}"
+        )
     prof = _profile(args)
     frame: Frame = args.frame
     wind = parse_floats("--wind", args.wind, (3,)) if args.wind else (0.0, 0.0, 0.0)
+    for i, w in enumerate(wind):
+        if abs(w) > MAX_WIND_M_S:
+            raise InvalidInputError(
+                f"--wind item {i} must be within ±{MAX_WIND_M_S:g} m/s, got {w!r}"
+            )
     veh = prof.vehicle(frame, (wind[0], wind[1], wind[2]))
     return (
         Problem(
@@ -156,10 +295,10 @@ def _problem(args: argparse.Namespace) -> tuple[Problem, VehicleProfile | None]:
 
 def _pareto(args: argparse.Namespace, problem: Problem) -> list[dict[str, Any]]:
     lo, hi = parse_floats("--pareto-range", args.pareto_range, (2,))
-    if not (0.0 < lo < hi):
-        raise InvalidInputError(f"--pareto-range needs 0 < LO < HI, got {args.pareto_range!r}")
-    if args.pareto < 2:
-        raise InvalidInputError(f"--pareto needs at least 2 points, got {args.pareto}")
+    if not (0.0 < lo < hi <= MAX_TIME_WEIGHT):
+        raise InvalidInputError(
+            f"--pareto-range needs 0 < LO < HI <= {MAX_TIME_WEIGHT:g}, got {args.pareto_range!r}"
+        )
     rows = []
     v = problem.vehicle
     for ci in np.geomspace(lo, hi, args.pareto):
@@ -174,6 +313,7 @@ def _pareto(args: argparse.Namespace, problem: Problem) -> list[dict[str, Any]]:
             max_tilt_deg=problem.max_tilt_deg,
             method=problem.method,
         )
+        sol = _finite_or_infeasible(sol)
         rows.append(
             {
                 "time_weight": float(ci),
@@ -186,9 +326,52 @@ def _pareto(args: argparse.Namespace, problem: Problem) -> list[dict[str, Any]]:
     return rows
 
 
+def _finite_or_infeasible(sol: Solution) -> Solution:
+    """A plan with a non-finite duration or cost is no plan (defence in depth: the inputs are
+    bounded up front, the solver's numbers can still overflow at the bounds' corners)."""
+    if sol.status == "infeasible" or (math.isfinite(sol.duration_s) and math.isfinite(sol.cost)):
+        return sol
+    sol.status = "infeasible"
+    sol.message = (
+        f"the numbers overflow (duration {sol.duration_s!r} s, cost {sol.cost!r}): "
+        "the inputs are out of the range the solver can represent"
+    )
+    sol.trajectory = None
+    return sol
+
+
+def _check_args(args: argparse.Namespace) -> None:
+    """Everything that can be checked before solving: counts and output paths."""
+    if args.pareto is not None and not 2 <= args.pareto <= MAX_PARETO_POINTS:
+        raise InvalidInputError(
+            f"--pareto must be in [2, {MAX_PARETO_POINTS}] points, got {args.pareto}"
+        )
+    if args.pareto is None:
+        for flag, value in (("--pareto-csv", args.pareto_csv),
+                            ("--pareto-plot", args.pareto_plot)):  # fmt: skip
+            if value:
+                raise InvalidInputError(f"{flag} needs --pareto N")
+    if args.plot:
+        check_output_path("--plot", args.plot, PLOT_EXTENSIONS)
+    if args.pareto_csv:
+        check_output_path("--pareto-csv", args.pareto_csv)
+    if args.pareto_plot:
+        check_output_path("--pareto-plot", args.pareto_plot, PLOT_EXTENSIONS)
+
+
 def run(args: argparse.Namespace) -> int:
+    _check_args(args)
+    try:
+        return _run(args)
+    except (OverflowError, FloatingPointError, ZeroDivisionError) as exc:
+        raise InvalidInputError(
+            f"the inputs are out of the range the solver can represent ({exc})"
+        ) from None
+
+
+def _run(args: argparse.Namespace) -> int:
     problem, prof = _problem(args)
-    if args.pareto:
+    if args.pareto is not None:
         rows = _pareto(args, problem)
         if args.pareto_csv:
             with open(args.pareto_csv, "w", newline="", encoding="utf-8") as fh:
@@ -206,7 +389,7 @@ def run(args: argparse.Namespace) -> int:
                 args.pareto_plot,
             )
         if args.json:
-            print(json.dumps(rows, indent=2))
+            print(json.dumps(strict_json_value(rows), indent=2, allow_nan=False))
         else:
             print(f"{'C_I':>12} {'status':>14} {'tf [s]':>12} {'effort':>14} {'J':>14}")
             for r in rows:
@@ -215,7 +398,7 @@ def run(args: argparse.Namespace) -> int:
                     f"{r['effort']:14.8g} {r['cost']:14.8g}"
                 )
         return 0
-    sol = problem.solve()
+    sol = _finite_or_infeasible(problem.solve())
     return _report(args, sol, prof)
 
 
@@ -224,12 +407,25 @@ def _report(args: argparse.Namespace, sol: Solution, prof: VehicleProfile | None
     out["frame"] = args.frame if prof is not None else "caller's (see problem.vehicle.gravity_m_s2)"
     if prof is not None:
         out["vehicle"] = prof.name
+        out["limits"] = {
+            k: v.as_dict()
+            for k, v in resolve_limits(
+                prof if not args.no_limits else None,
+                {"max_speed_m_s": args.max_speed, "max_thrust_n": args.max_thrust,
+                 "max_tilt_deg": args.max_tilt},
+                no_limits=args.no_limits,
+            ).items()
+        }  # fmt: skip
+    plot_error = None
     if args.plot and sol.trajectory is not None:
         from mavtraj.plots import plot_solution
 
-        out["plot"] = str(plot_solution(sol, args.plot, frame=args.frame))
+        try:
+            out["plot"] = str(plot_solution(sol, args.plot, frame=args.frame))
+        except Exception as exc:  # the summary is still printed
+            plot_error = f"cannot write --plot {args.plot!r}: {exc}"
     if args.json:
-        print(json.dumps(out, indent=2))
+        print(json.dumps(strict_json_value(out), indent=2, allow_nan=False))
     else:
         print(f"status:            {sol.status}" + (f" ({sol.message})" if sol.message else ""))
         if sol.trajectory is not None:
@@ -253,7 +449,9 @@ def _report(args: argparse.Namespace, sol: Solution, prof: VehicleProfile | None
                 print(f"boundary defect:   {sol.boundary_defect_m:.3e} m")
             if "plot" in out:
                 print(f"plot:              {out['plot']}")
+    if plot_error is not None:
+        print(f"mavtraj plan: {plot_error}", file=sys.stderr)
     if sol.status == "infeasible":
         print(f"mavtraj plan: infeasible: {sol.message}", file=sys.stderr)
         return EXIT_INFEASIBLE
-    return 0
+    return 2 if plot_error is not None else 0

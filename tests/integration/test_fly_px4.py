@@ -28,6 +28,9 @@ KEYS = {
     "setpoint_interval_s",
     "overruns",
     "replans",
+    "stalls",
+    "telemetry_rejected",
+    "limits",
 }
 
 

@@ -304,6 +304,7 @@ class MavlinkLink(AutopilotLink):
         self._thread_error: BaseException | None = None
         self._telemetry_rejected = 0
         self._send_trap: _SendErrorTrap | None = None
+        self._record_final: dict[str, object] | None = None
         self._timesync_sent: deque[int] = deque(maxlen=8)
         self._positions: deque[PositionSample] = deque(maxlen=20000)
 
@@ -363,6 +364,7 @@ class MavlinkLink(AutopilotLink):
             self._conn = None
         if self._recorder is not None:
             self._recorder.close()
+            self._record_final = self._recorder.stats()
             self._recorder = None
 
     def _send(self, msg: Any) -> None:
@@ -395,7 +397,9 @@ class MavlinkLink(AutopilotLink):
 
     def record_stats(self) -> dict[str, object] | None:
         """What the --record tlog writer did (None when not recording)."""
-        return self._recorder.stats() if self._recorder is not None else None
+        if self._recorder is not None:
+            return self._recorder.stats()
+        return self._record_final
 
     def _heartbeat_loop(self) -> None:
         try:

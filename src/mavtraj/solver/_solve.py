@@ -204,6 +204,17 @@ class Solution:
         self.solve_time_s = solve_time_s
         self.iterations = iterations
         self.extra = {} if extra is None else extra
+        if status != "infeasible" and not (math.isfinite(duration_s) and math.isfinite(cost)):
+            self._not_finite()
+
+    def _not_finite(self) -> None:
+        """Never "ok" with a non-finite duration or cost (inputs at the edge of float range)."""
+        self.message = (
+            f"the solution is not finite (duration {self.duration_s!r} s, cost {self.cost!r}): "
+            "the inputs are outside what double precision can represent"
+        )
+        self.status = "infeasible"
+        self.trajectory = None
 
     # Optional fields a fast solve leaves unset (slots raise AttributeError until set).
     _DEFAULTS: ClassVar[dict[str, Any]] = {
@@ -244,6 +255,8 @@ class Solution:
         self.drag_kg_s = drag_kg_s
         self.characteristic_q = characteristic_q
         self.solve_time_s = solve_time_s
+        if not (math.isfinite(cost) and math.isfinite(duration_s)):
+            self._not_finite()
         return self
 
     @property
