@@ -118,6 +118,8 @@ class TimeSync:
     """
 
     REBOOT_CONFIRM_SAMPLES = 3
+    STALL_GAP_S = 1.0  # a receive gap this long [s, local] restarts the fit ...
+    RESYNC_S = 0.2  # ... after skipping this long [s, local] of the buffered burst
     _ROUNDTRIPS_KEPT = 16
     _MAX_RTT_S = 5.0
 
@@ -131,6 +133,7 @@ class TimeSync:
         self._fit: tuple[float, float] | None = None  # (offset_s, rate)
         self._pending: list[tuple[float, float]] = []  # (local, autopilot) after a jump back
         self._roundtrips: deque[tuple[float, float]] = deque(maxlen=self._ROUNDTRIPS_KEPT)
+        self._resync_until: float | None = None
         self.rejected = 0  # stamps not believed (inconsistent jumps back)
         self.reboots = 0
         self._lock = threading.Lock()
@@ -156,6 +159,16 @@ class TimeSync:
             elif self._pending:
                 self.rejected += len(self._pending)  # the jump back was bogus
                 self._pending = []
+            if self._samples and local_s - self._samples[-1][0] > self.STALL_GAP_S:
+                # Nothing arrived for a while (this process stalled, the link dropped): what
+                # arrives first is a burst of old, buffered samples that would drag the fit
+                # back; skip RESYNC_S of them, then fit afresh (keeping the last rate).
+                self._resync_until = local_s + self.RESYNC_S
+            if self._resync_until is not None:
+                if local_s < self._resync_until:
+                    self._samples.clear()
+                    return
+                self._resync_until = None
             self._samples.append((local_s, autopilot_time_s))
             while self._samples and self._samples[0][0] < local_s - self._window_s:
                 self._samples.popleft()

@@ -119,6 +119,7 @@ ON_GROUND_AGL_M = 0.3  # below this height above the start the vehicle counts as
 ARRIVAL_TOLERANCE_M = 0.3
 MAX_SAMPLES = 30_000  # flown samples kept for the plot (10 min at 50 Hz): a ring buffer
 MAX_STALL_RECOVERIES = 5  # then the flight holds and ends
+STALL_RESYNC_S = 0.3  # after a stall, telemetry must arrive this much later to count [s, wall]
 FLOOR_CHECK_SAMPLES = 400  # points of a plan checked against the altitude floor
 FLOOR_TOLERANCE_M = 0.05
 MAX_TIMEOUT_S = 3600.0  # sane upper bound of every timeout/duration option [s]
@@ -765,13 +766,17 @@ class _Flight:
         self.stall_recoveries += 1
         t_resume = time.monotonic()
         log.warning("the process stalled: holding the last setpoint until the watchdog decides")
+        # Telemetry buffered during the stall arrives first, in a burst: wait for a heartbeat
+        # and for positions arriving after the burst (fresh ones, the clock resynchronised).
+        fresh_after = t_resume + STALL_RESYNC_S
         deadline = t_resume + self.opts.limits.heartbeat_timeout_s
         while time.monotonic() < deadline:
             st = self.link.state()
             hb, pos = st.heartbeat_local_s, st.position_local_s
-            if hb is not None and pos is not None and hb >= t_resume and pos >= t_resume:
+            if hb is not None and pos is not None and hb >= t_resume and pos >= fresh_after:
                 break
             time.sleep(0.02)
+        self._now()  # let the stream clock catch up now, while the stream holds
         self._collect()
         cur = self.link.state()
         self._healthy_or_raise()

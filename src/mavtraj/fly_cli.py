@@ -250,26 +250,28 @@ def run_fly(args: argparse.Namespace, link: AutopilotLink | None = None) -> int:
     check_outputs(args)
     kind = AutopilotKind(args.autopilot)
     link = link if link is not None else make_link(args, kind)
-    guard = SignalGuard().install()  # SIGTERM/SIGHUP like Ctrl-C; none during the hand-over
+    # SIGTERM/SIGHUP like Ctrl-C; from the hand-over on, signals are deferred until the
+    # summary is out (a second Ctrl-C must not lose it).
+    guard = SignalGuard().install()
     try:
-        result = fly(link, opts, guard=guard)
-    except EngagementError as exc:
-        print(f"mavtraj fly: engagement refused: {exc}", file=sys.stderr)
-        return EXIT_REFUSED
-    except LinkError as exc:
-        print(f"mavtraj fly: link: {exc}", file=sys.stderr)
-        return EXIT_LINK_LOST
-    finally:
         try:
-            with guard.deferred():
-                record = getattr(link, "record_stats", lambda: None)
-                link.close()
+            result = fly(link, opts, guard=guard)
+        except EngagementError as exc:
+            print(f"mavtraj fly: engagement refused: {exc}", file=sys.stderr)
+            return EXIT_REFUSED
+        except LinkError as exc:
+            print(f"mavtraj fly: link: {exc}", file=sys.stderr)
+            return EXIT_LINK_LOST
         finally:
-            guard.restore()
-    rec = record()
-    if rec is not None:
-        result.summary["record"] = rec
-    return _emit(args, result)
+            with guard.deferred():
+                link.close()
+        with guard.deferred():
+            rec = getattr(link, "record_stats", lambda: None)()
+            if rec is not None:
+                result.summary["record"] = rec
+            return _emit(args, result)
+    finally:
+        guard.restore()
 
 
 def _add_fly_flags(p: argparse.ArgumentParser) -> None:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import logging
 import math
 import threading
+import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -85,8 +86,9 @@ class IntervalStats:
 class Streamer:
     """Sends ``source.at(now)`` to ``sink`` every ``1/rate_hz`` seconds of ``clock`` time.
 
-    ``stall_hold_s`` (clock seconds, None: off): after a gap this long between sends the
-    stream holds the last position sent until :meth:`resume`.
+    ``stall_hold_s`` (seconds of ``wall``, real time, None: off): after a gap this long
+    between sends (the process was stopped: a real-time event, whatever the stream clock
+    does) the stream holds the last position sent until :meth:`resume`.
     """
 
     def __init__(
@@ -96,10 +98,13 @@ class Streamer:
         clock: Clock,
         rate_hz: float = DEFAULT_RATE_HZ,
         stall_hold_s: float | None = None,
+        wall: Callable[[], float] = time.monotonic,
     ) -> None:
         if stall_hold_s is not None and not (math.isfinite(stall_hold_s) and stall_hold_s > 0):
             raise InvalidInputError(f"stall_hold_s must be > 0, got {stall_hold_s!r}")
         self.stall_hold_s = stall_hold_s
+        self._wall = wall
+        self._last_send_wall: float | None = None
         self.rate_hz = validate_rate_hz(rate_hz)
         self.period_s = 1.0 / self.rate_hz
         self._sink = sink
@@ -206,12 +211,14 @@ class Streamer:
             self._k += missed
             log.debug("setpoint %d overran its deadline by %.1f ms", self._k, late * 1e3)
         self._k += 1
+        wall_now = self._wall()
         with self._lock:
             gap = None if self._last_send is None else t - self._last_send
+            wall_gap = None if self._last_send_wall is None else wall_now - self._last_send_wall
             if (
                 self.stall_hold_s is not None
-                and gap is not None
-                and not gap <= self.stall_hold_s
+                and wall_gap is not None
+                and not wall_gap <= self.stall_hold_s
                 and not self._stalled
                 and self._last_setpoint is not None
                 and self._last_setpoint.position_ned_m is not None
@@ -223,7 +230,7 @@ class Streamer:
                 self._stall_source = HoldSource(
                     self._last_setpoint.position_ned_m, self._last_setpoint.yaw_rad
                 )
-                log.warning("setpoint stream stalled %.2f s: holding the last setpoint", gap)
+                log.warning("setpoint stream stalled %.2f s: holding the last setpoint", wall_gap)
             src = self._stall_source if self._stalled else self._source
         sp = src.at(t)
         try:
@@ -244,6 +251,7 @@ class Streamer:
                 self._intervals.append(gap)
                 self._max_interval = max(self._max_interval, gap)
             self._last_send = t
+            self._last_send_wall = wall_now
             self._count += 1
             self._last_setpoint = sp
         if self.on_send is not None:
@@ -316,3 +324,4 @@ class Streamer:
             self._max_interval = -math.inf
             self._overruns = 0
             self._last_send = None
+            self._last_send_wall = None

@@ -167,3 +167,43 @@ def _prompt_gil_handoff() -> Iterator[None]:
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     yield
     sys.setswitchinterval(old)
+
+
+# ------------------------------------------------------------------ arm audit (issue 7)
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+ARM_AUDIT: list[tuple[str, int, bool]] = []  # (test, arm commands the mocks got, allowed)
+
+
+@pytest.fixture(autouse=True)
+def _arm_audit(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+    """Every mock flight of the flight tests (``test_fly_*``): the mocks count each
+    MAV_CMD_COMPONENT_ARM_DISARM(1) they receive (mock side: what reached the autopilot over
+    the socket), and a test whose flights were not given ``arm`` must have sent none."""
+    if not request.node.module.__name__.rsplit(".", 1)[-1].startswith("test_fly_"):
+        yield
+        return
+    from mavtraj import fly as fly_module
+    from sitl_mocks.base import MockAutopilot
+
+    arms: list[int] = []
+    allowed: list[bool] = []
+    orig_dispatch = MockAutopilot._dispatch_command
+    orig_init = fly_module._Flight.__init__
+
+    def dispatch(self: Any, msg: Any, command: int, p: tuple[float, ...]) -> None:
+        if command == MAV_CMD_COMPONENT_ARM_DISARM and p and p[0] == 1.0:
+            arms.append(1)
+        orig_dispatch(self, msg, command, p)
+
+    def init(self: Any, link: Any, opts: Any) -> None:
+        allowed.append(bool(opts.arm))
+        orig_init(self, link, opts)
+
+    monkeypatch.setattr(MockAutopilot, "_dispatch_command", dispatch)
+    monkeypatch.setattr(fly_module._Flight, "__init__", init)
+    yield
+    ARM_AUDIT.append((request.node.nodeid, len(arms), any(allowed)))
+    assert not arms or any(allowed), (
+        f"{len(arms)} arm command(s) reached a mock although no flight of this test was "
+        "allowed to arm"
+    )

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import threading
 
 import pytest
 
@@ -12,6 +11,7 @@ from mavtraj.fly import EXIT_PILOT_TAKEOVER
 from sitl_mocks import ArduPilotMock, Faults, MockOptions
 from tests.integration.test_fly_support import (
     SPEEDUP,
+    after_sim_s,
     ardupilot_link,
     assert_bounds,
     no_stream_threads,
@@ -78,10 +78,8 @@ def test_engagement_refused(faults, match):
 def test_pilot_takeover_to_loiter_is_respected():
     opts = MockOptions(speedup=SPEEDUP, start_airborne=True, start_position_ned_m=(0.0, 0.0, -5.0))
     with ArduPilotMock(options=opts) as mock:
-        t = threading.Timer(2.5, mock.inject, args=("pilot_takeover",))
-        t.daemon = True
-        t.start()
-        r = run(ardupilot_link(mock), goal_position_m=(10.0, 0.0, -5.0), duration_s=12.0)
+        r = run(ardupilot_link(mock), goal_position_m=(10.0, 0.0, -5.0), duration_s=12.0,
+                on_phase=after_sim_s(mock, 1.0, mock.inject, "pilot_takeover"))  # fmt: skip
         assert r.summary["status"] == "pilot_takeover" and r.exit_code == EXIT_PILOT_TAKEOVER
         assert setpoints_stopped(mock) and no_stream_threads()
         assert mock.truth().mode == "LOITER"

@@ -33,7 +33,7 @@ def test_fly_json_and_record(tmp_path, capsys):
     assert s["status"] == "ok"
     assert s["final_position_error_m"] <= FINAL_POSITION_M
     assert s["rms_tracking_error_m"] <= RMS_TRACKING_M
-    assert s["setpoint_interval_s"]["p99"] <= 1.5 / 40
+    assert s["record"]["messages"] > 100 and s["record"]["error"] is None
 
     # the tlog is a standard one: pymavlink reads both directions back
     log = mavutil.mavlink_connection(str(tlog))

@@ -4,7 +4,6 @@ non-zero exit, and no setpoint stream left running."""
 from __future__ import annotations
 
 import socket
-import threading
 
 import pytest
 
@@ -17,6 +16,7 @@ from sitl_mocks import Faults, MockOptions, Px4Mock
 from tests.integration.test_fly_support import (
     CASE1_NED,
     SPEEDUP,
+    after_sim_s,
     no_stream_threads,
     px4_link,
     run,
@@ -109,18 +109,11 @@ def test_bad_input_exit_2(argv, capsys):
     assert "mavtraj fly:" in capsys.readouterr().err
 
 
-def _inject_later(mock, kind, after_s):
-    t = threading.Timer(after_s, mock.inject, args=(kind,))
-    t.daemon = True
-    t.start()
-    return t
-
-
 def test_pilot_takeover_is_respected():
     with Px4Mock(options=HOVER) as mock:
         link = px4_link(mock)
-        _inject_later(mock, "pilot_takeover", 2.5)  # wall s: identify+ready ~1.5 s, then flying
-        r = run(link, goal_position_m=(10.0, 0.0, -5.0), duration_s=12.0)
+        r = run(link, goal_position_m=(10.0, 0.0, -5.0), duration_s=12.0,
+                on_phase=after_sim_s(mock, 1.0, mock.inject, "pilot_takeover"))  # fmt: skip
         assert r.summary["status"] == "pilot_takeover"
         assert r.exit_code == EXIT_PILOT_TAKEOVER
         assert setpoints_stopped(mock) and no_stream_threads()
@@ -130,8 +123,8 @@ def test_pilot_takeover_is_respected():
 def test_lost_link_aborts():
     with Px4Mock(options=HOVER) as mock:
         link = px4_link(mock)
-        _inject_later(mock, "link_cut", 2.5)
-        r = run(link, goal_position_m=(10.0, 0.0, -5.0), duration_s=40.0)
+        r = run(link, goal_position_m=(10.0, 0.0, -5.0), duration_s=40.0,
+                on_phase=after_sim_s(mock, 1.0, mock.inject, "link_cut"))  # fmt: skip
         assert r.summary["status"] == "link_lost"
         assert r.exit_code == EXIT_LINK_LOST
         assert no_stream_threads()

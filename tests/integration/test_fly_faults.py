@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import threading
-
 import pytest
 
 from sitl_mocks import Faults, MockOptions, Px4Mock
 from tests.integration.test_fly_support import (
     SPEEDUP,
+    after_sim_s,
     assert_bounds,
     no_stream_threads,
     px4_link,
@@ -34,19 +33,15 @@ def test_case1_flight_under_faults(wind, faults):
     with Px4Mock(options=opts, faults=faults) as mock:
         r = run(px4_link(mock), goal_position_m=(10.0, 2.0, -5.0),
                 goal_velocity_m_s=(0.0, 2.0, 0.0), max_tilt_deg=30.0)  # fmt: skip
-        # Issue 3's position bounds hold under faults too; the 1.5-period timing bound is
-        # specified for still air, and injected latency adds receive-thread work that makes
-        # a shared 2-core runner's scheduler stalls visible: 2 periods here.
-        assert_bounds(r, p99_factor=2.0)
+        # Issue 3's position bounds hold under faults too (timing: benchmarks/).
+        assert_bounds(r)
 
 
 def test_autopilot_reboot_ends_the_flight_without_a_dangling_stream():
     opts = MockOptions(speedup=SPEEDUP, start_airborne=True, start_position_ned_m=START)
     with Px4Mock(options=opts) as mock:
-        t = threading.Timer(2.5, mock.inject, args=("reboot",))
-        t.daemon = True
-        t.start()
-        r = run(px4_link(mock), goal_position_m=(10.0, 0.0, -5.0), duration_s=12.0)
+        r = run(px4_link(mock), goal_position_m=(10.0, 0.0, -5.0), duration_s=12.0,
+                on_phase=after_sim_s(mock, 1.0, mock.inject, "reboot"))  # fmt: skip
         assert r.summary["status"] in ("pilot_takeover", "disarmed", "link_lost")
         assert r.exit_code != 0
         assert no_stream_threads()

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import _thread
-import threading
 
 from mavtraj.fly import EXIT_INTERRUPTED
 from sitl_mocks import MockOptions, Px4Mock
 from tests.integration.test_fly_support import (
     SPEEDUP,
+    after_sim_s,
     no_stream_threads,
     px4_link,
     run,
@@ -18,17 +18,10 @@ from tests.integration.test_fly_support import (
 HOVER = MockOptions(speedup=SPEEDUP, start_airborne=True, start_position_ned_m=(0.0, 0.0, -5.0))
 
 
-def _later(after_s, fn, *args, **kwargs):
-    t = threading.Timer(after_s, fn, args=args, kwargs=kwargs)
-    t.daemon = True
-    t.start()
-    return t
-
-
 def test_position_jump_triggers_a_replan_and_the_goal_is_still_reached():
     with Px4Mock(options=HOVER) as mock:
-        _later(2.5, mock.inject, "position_jump", offset_ned_m=(0.0, 3.0, 0.0))
-        r = run(px4_link(mock), goal_position_m=(8.0, 0.0, -5.0), duration_s=10.0)
+        jump = after_sim_s(mock, 1.0, mock.inject, "position_jump", offset_ned_m=(0.0, 3.0, 0.0))
+        r = run(px4_link(mock), goal_position_m=(8.0, 0.0, -5.0), duration_s=10.0, on_phase=jump)
         s = r.summary
         assert s["replans"] >= 1
         assert s["status"] == "ok", r.message
@@ -37,8 +30,9 @@ def test_position_jump_triggers_a_replan_and_the_goal_is_still_reached():
 
 def test_ctrl_c_hands_over_to_hold_and_stops_the_stream():
     with Px4Mock(options=HOVER) as mock:
-        _later(2.5, _thread.interrupt_main)  # a real KeyboardInterrupt in the main thread
-        r = run(px4_link(mock), goal_position_m=(10.0, 0.0, -5.0), duration_s=20.0)
+        ctrl_c = after_sim_s(mock, 1.0, _thread.interrupt_main)  # a real KeyboardInterrupt
+        r = run(px4_link(mock), goal_position_m=(10.0, 0.0, -5.0), duration_s=20.0,
+                on_phase=ctrl_c)  # fmt: skip
         assert r.summary["status"] == "interrupted"
         assert r.exit_code == EXIT_INTERRUPTED
         assert mock.truth().mode == "HOLD"
@@ -47,8 +41,9 @@ def test_ctrl_c_hands_over_to_hold_and_stops_the_stream():
 
 def test_on_end_hold_streams_the_goal_until_ctrl_c():
     with Px4Mock(options=HOVER) as mock:
-        _later(3.0, _thread.interrupt_main)
-        r = run(px4_link(mock), goal_position_m=(2.0, 0.0, -5.0), on_end="hold", hold_s=None)
+        ctrl_c = after_sim_s(mock, 1.0, _thread.interrupt_main, phase="hold")
+        r = run(px4_link(mock), goal_position_m=(2.0, 0.0, -5.0), on_end="hold", hold_s=None,
+                on_phase=ctrl_c)  # fmt: skip
         assert r.summary["status"] == "interrupted" and r.exit_code == EXIT_INTERRUPTED
         assert r.summary["final_position_error_m"] <= 0.3
         assert mock.truth().mode == "HOLD"
