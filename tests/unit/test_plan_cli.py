@@ -69,13 +69,13 @@ def test_plan_infeasible_exit_1_with_reason(capsys: pytest.CaptureFixture[str]) 
 @pytest.mark.parametrize(
     ("argv", "match"),
     [
-        (["--mass", "-1", "--from", "0,0,0", "--to", "1,0,0"], "Vehicle.mass_kg must be > 0"),
+        (["--mass", "-1", "--from", "0,0,0", "--to", "1,0,0"], "--mass must be > 0"),
         (["--mass", "1", "--from", "0,0", "--to", "1,0,0"], "--from needs 3 or 6"),
         (["--mass", "1", "--from", "0,x,0", "--to", "1,0,0"], "--from item 1 is not a number"),
         (["--mass", "1", "--from", "0,0,0", "--to", "1,0,nan"], "--to item 2 must be finite"),
         (
             ["--mass", "1", "--from", "0,0,0", "--to", "1,0,0", "--duration", "-1"],
-            "duration_s must be > 0, got -1.0",
+            "--duration must be in [0.001, 1e+06] s, got -1.0",
         ),
         (
             ["--vehicle", "/nonexistent.toml", "--from", "0,0,0", "--to", "1,0,0"],
