@@ -865,8 +865,8 @@ class _Flight:
                     self._start_stream(nsrc)
                     src = nsrc
             t_end = src.t_start_s + src.duration_s
-            if opts.hold_s is not None and now >= t_end + opts.hold_s:
-                return
+            if now >= t_end + (opts.hold_s if opts.hold_s is not None else 0.0):
+                return  # hold_s None: the "hold" phase goes on holding the goal
 
     def _hold_here(self, reason: Reason, status: str) -> None:
         """Stop the plan, hold where the vehicle is (the stream keeps running)."""

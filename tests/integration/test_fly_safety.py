@@ -24,7 +24,7 @@ from mavtraj.errors import EngagementError, LinkTimeoutError
 from mavtraj.fly import EXIT_ABORTED, EXIT_BAD_INPUT, EXIT_LINK_LOST
 from mavtraj.link.base import AutopilotKind
 from mavtraj.link.mavlink_link import MavlinkLink
-from sitl_mocks import ArduPilotMock, MockOptions, Px4Mock
+from sitl_mocks import ArduPilotMock, Faults, MockOptions, Px4Mock
 from tests.integration.test_fly_support import (
     SPEEDUP,
     ardupilot_link,
@@ -431,3 +431,21 @@ def test_json_summary_is_strict_even_when_nothing_was_flown(capsys):
     s = json.loads(out, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
     assert rc == EXIT_ABORTED and s["status"] == "infeasible"
     assert s["final_position_error_m"] is None and s["setpoint_interval_s"]["p99"] is None
+
+
+# ------------------------------------------------------------------ latency: autopilot stamps
+@pytest.mark.realtime
+def test_one_way_latency_is_not_mistaken_for_deviation():
+    """0.3 s each way: the vehicle really lags the plan by one latency (0.9 m at 3 m/s), but
+    telemetry stamped on arrival lags it by two (1.8 m: a "deviation" replan of a good
+    flight); stamped with the autopilot's time (TIMESYNC offset) only the real lag counts."""
+    opts = MockOptions(speedup=1.0, start_airborne=True, start_position_ned_m=(0.0, 0.0, -5.0))
+    with Px4Mock(options=opts, faults=Faults(latency_s=0.3)) as mock:
+        link = px4_link(mock, clock_mode="wall")
+        r = run(link, goal_position_m=(10.0, 0.0, -5.0), max_speed_m_s=3.0, hold_s=1.0)
+    s = r.summary
+    assert s["status"] == "ok", (r.message, s)
+    assert s["replans"] == 0, s
+    assert link.sync.roundtrip_offset() is not None  # TIMESYNC answered
+    rtt = link.sync.roundtrip_offset()[1]
+    assert rtt == pytest.approx(0.6, abs=0.15)
