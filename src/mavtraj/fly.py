@@ -1116,6 +1116,8 @@ def fly(
         else:
             flight.stop_stream()  # at once, and command nothing: a pilot or a dead link owns it
             flight.message = _ABORT_MESSAGES.get(ab.reason, f"flight aborted: {ab.reason.value}")
+        if ab.reason is not Reason.LINK_LOST:
+            flight.disarm_if_ours_on_ground()  # e.g. the RC switch reverted the mode pre-climb
         log.error("%s", flight.message)
     except KeyboardInterrupt as exc:
         signum = getattr(exc, "signum", signal.SIGINT)

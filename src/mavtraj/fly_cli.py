@@ -362,6 +362,7 @@ def run_demo(args: argparse.Namespace) -> int:
 
     if not (math.isfinite(args.speedup) and 0.1 <= args.speedup <= 20.0):
         raise InvalidInputError(f"--speedup must be in [0.1, 20], got {args.speedup:g}")
+    check_outputs(args)  # before the mock starts
     profile = str(DEMO_PROFILE) if DEMO_PROFILE.exists() else None
     mock_opts = sitl_mocks.MockOptions(vehicle_toml=profile, speedup=args.speedup)
     if args.autopilot == "px4":

@@ -354,6 +354,29 @@ def test_an_exception_in_the_stream_thread_leads_to_the_hand_over():
         assert no_stream_threads()
 
 
+class _HeartbeatBreaksLink(MavlinkLink):
+    """The heartbeat thread hits an unexpected (non-link) error after a few heartbeats."""
+
+    heartbeats_left = 4
+
+    def _send(self, msg: Any) -> None:
+        if msg.get_type() == "HEARTBEAT":
+            self.heartbeats_left -= 1
+            if self.heartbeats_left < 0:
+                raise RuntimeError("boom in the heartbeat thread")
+        super()._send(msg)
+
+
+def test_an_exception_in_the_heartbeat_thread_leads_to_the_hand_over():
+    with Px4Mock(options=hover(-5.0)) as mock:
+        link = _HeartbeatBreaksLink(f"udpout:127.0.0.1:{mock.port}", AutopilotKind.PX4)
+        r = run(link, goal_position_m=(10.0, 0.0, -5.0), duration_s=30.0)
+        assert r.summary["status"] == "stream_failed" and r.exit_code == EXIT_ABORTED
+        assert "heartbeat" in r.message
+        assert mock.truth().mode == "HOLD"
+        assert no_stream_threads()
+
+
 # ------------------------------------------------------------------ 8. disarm after a failure
 def test_ardupilot_is_disarmed_when_the_engagement_fails_on_the_ground():
     # the RC mode switch reverts the early GUIDED after mavtraj armed: NAV_TAKEOFF fails

@@ -209,3 +209,36 @@ def test_non_utf8_files_are_one_line_errors(tmp_path, capsys):
     assert "UTF-8" in capsys.readouterr().err
     with pytest.raises(MavtrajError):
         load_vehicle(bad)
+
+
+FLY_FLAGS = ["--to", "--takeoff-alt", "--duration", "--max-speed", "--max-thrust", "--max-tilt",
+             "--rate", "--yaw", "--hold-s", "--identify-timeout", "--ready-timeout",
+             "--command-timeout", "--takeoff-timeout", "--min-altitude", "--max-distance",
+             "--system-id", "--plot", "--record", "--vehicle", "--frame", "--on-end",
+             "--clock"]  # fmt: skip
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    flags=st.dictionaries(st.sampled_from(FLY_FLAGS), NUMBERISH, max_size=5),
+    connect=st.one_of(TEXT, st.just("udpout:127.0.0.1:9")),
+)
+def test_the_fly_parser_and_its_checks_never_show_a_traceback(flags, connect):
+    """The real argparse parser of ``mavtraj fly``, then everything checked before connecting
+    (options, output paths, the connection string): a clean error or a usage exit, nothing
+    else."""
+    from mavtraj.cli import _join_negative_values, build_parser
+
+    argv = ["fly", f"--connect={connect}", "--autopilot", "px4", "--to", "1,0,-2"]
+    argv += [f"{k}={v}" for k, v in flags.items()]
+    try:
+        args = build_parser().parse_args(_join_negative_values(argv))
+    except SystemExit as exc:
+        assert exc.code == 2
+        return
+    with contextlib.suppress(MavtrajError):
+        options_from_args(args)
+    with contextlib.suppress(MavtrajError):
+        check_outputs(args)
+    with contextlib.suppress(MavtrajError):
+        check_connection(args.connect)
