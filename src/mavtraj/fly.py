@@ -446,6 +446,10 @@ class _Flight:
         self._arrived_t: float | None = None
         self._closest: tuple[float, float] | None = None  # (distance, t)
         self._last_monitor_wall: float | None = None
+        # Real time (stalls and link silence are real-time events); injectable for tests and
+        # for the daemon's engine. Link stamps (heartbeat_local_s, ...) use the same base.
+        self.wall: Callable[[], float] = time.monotonic
+        self.wall_sleep: Callable[[float], None] = time.sleep
 
     # ------------------------------------------------------------------ helpers
     def _now(self) -> float:
@@ -497,6 +501,7 @@ class _Flight:
                 self.clock,
                 self.opts.rate_hz,
                 stall_hold_s=self.opts.limits.telemetry_timeout_s,
+                wall=self.wall,
             )
             self.streamer.start_thread()
         else:
@@ -750,7 +755,7 @@ class _Flight:
     def _process_stalled(self) -> bool:
         """True if this process did not run for longer than the telemetry timeout (SIGSTOP,
         a frozen machine) or the stream noticed such a gap. Wall clock: a stall is real time."""
-        now = time.monotonic()
+        now = self.wall()
         last, self._last_monitor_wall = self._last_monitor_wall, now
         gap = 0.0 if last is None else now - last
         stalled_stream = self.streamer is not None and self.streamer.stalled
@@ -764,18 +769,18 @@ class _Flight:
         assert streamer is not None
         streamer.freeze()
         self.stall_recoveries += 1
-        t_resume = time.monotonic()
+        t_resume = self.wall()
         log.warning("the process stalled: holding the last setpoint until the watchdog decides")
         # Telemetry buffered during the stall arrives first, in a burst: wait for a heartbeat
         # and for positions arriving after the burst (fresh ones, the clock resynchronised).
         fresh_after = t_resume + STALL_RESYNC_S
         deadline = t_resume + self.opts.limits.heartbeat_timeout_s
-        while time.monotonic() < deadline:
+        while self.wall() < deadline:
             st = self.link.state()
             hb, pos = st.heartbeat_local_s, st.position_local_s
             if hb is not None and pos is not None and hb >= t_resume and pos >= fresh_after:
                 break
-            time.sleep(0.02)
+            self.wall_sleep(0.02)
         self._now()  # let the stream clock catch up now, while the stream holds
         self._collect()
         cur = self.link.state()
@@ -794,7 +799,7 @@ class _Flight:
         nsrc = TrajectorySource(new.trajectory, self._now(), self._yaw_now(cur), self.opts.frame)
         self.legs.append((nsrc.t_start_s, _Leg(nsrc, new)))
         streamer.resume(nsrc)
-        self._last_monitor_wall = time.monotonic()
+        self._last_monitor_wall = self.wall()
         log.warning("after the stall: replanned from the measured state")
 
     def fly_plan(self, st: VehicleState) -> None:
@@ -815,7 +820,7 @@ class _Flight:
         self.legs.append((src.t_start_s, leg))
         self._start_stream(src)
         self._collect()  # samples from before the leg are not tracking samples
-        self._last_monitor_wall = time.monotonic()
+        self._last_monitor_wall = self.wall()
         try:
             self._monitor(goal_p, goal_v)
         except _Hold as h:
@@ -885,8 +890,8 @@ class _Flight:
     def _watch_silence(self) -> None:
         """Telemetry stopped: keep holding and watching until it returns or the link is lost
         (the watchdog then raises the abort)."""
-        wall_deadline = time.monotonic() + self.opts.limits.heartbeat_timeout_s + 0.5
-        while time.monotonic() < wall_deadline:
+        wall_deadline = self.wall() + self.opts.limits.heartbeat_timeout_s + 0.5
+        while self.wall() < wall_deadline:
             self._sleep(MONITOR_PERIOD_S)
             self._healthy_or_raise()
             h = self.link.health()
