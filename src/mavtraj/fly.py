@@ -333,6 +333,7 @@ class SignalGuard:
 
     def __init__(self) -> None:
         self._deferring = 0
+        self.tripped = False
         self.pending: int | None = None
         self._old: dict[int, Any] = {}
 
@@ -349,10 +350,13 @@ class SignalGuard:
         self._old.clear()
 
     def _handler(self, signum: int, _frame: FrameType | None) -> None:
-        if self._deferring:
+        if self._deferring or self.tripped:
             self.pending = signum
             log.warning("%s during the hand-over: finishing it first", signal.Signals(signum).name)
             return
+        # The first signal ends the flight; every later one waits for the hand-over and the
+        # summary (no window between this raise and the hand-over's deferral).
+        self.tripped = True
         raise Interrupted(signum)
 
     @contextlib.contextmanager
@@ -922,8 +926,8 @@ class _Flight:
         Completes whatever happens: further signals are deferred (SignalGuard), a second
         KeyboardInterrupt or any error in a step is logged and the stream is still stopped."""
         guard = self.guard.deferred() if self.guard is not None else _no_guard()
-        log.info("handing over")
         with guard:
+            log.info("handing over")
             try:
                 self._hand_over_steps()
             except KeyboardInterrupt:

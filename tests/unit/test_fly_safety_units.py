@@ -106,6 +106,9 @@ def test_signal_guard_defers_during_the_hand_over_and_raises_otherwise():
             os.kill(os.getpid(), signal.SIGHUP)
             time.sleep(0.5)
         assert exc.value.signum == signal.SIGHUP  # type: ignore[attr-defined]
+        os.kill(os.getpid(), signal.SIGINT)  # after the first: deferred, never raised
+        time.sleep(0.05)
+        assert guard.pending == signal.SIGINT
     finally:
         guard.restore()
     assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
