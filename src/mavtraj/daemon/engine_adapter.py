@@ -32,8 +32,8 @@ import datetime
 import logging
 import math
 import threading
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Callable, Iterable
+from typing import TYPE_CHECKING, Any
 
 from mavtraj.clock import Clock
 from mavtraj.daemon.config import COMPANION_COMPONENT_ID, DaemonConfig
@@ -75,6 +75,9 @@ from mavtraj.link.base import (
 )
 from mavtraj.setpoints import Setpoint
 from mavtraj.watchdog import WatchdogLimits
+
+if TYPE_CHECKING:
+    from mavtraj.link.params import ParamReadResult
 
 __all__ = ["FlyAdapterEngine"]
 
@@ -183,6 +186,12 @@ class _StoppableLink(AutopilotLink):
 
     def arm(self, timeout_s: float) -> None:
         self.inner.arm(timeout_s)
+
+    def disarm(self, timeout_s: float) -> None:
+        self.inner.disarm(timeout_s)
+
+    def read_params(self, names: Iterable[str], timeout_s: float | None = None) -> ParamReadResult:
+        return self.inner.read_params(names, timeout_s)
 
     def takeoff(self, altitude_m: float, timeout_s: float) -> None:
         self.inner.takeoff(altitude_m, timeout_s)
