@@ -1,0 +1,393 @@
+"""MAVLink telemetry logs (.tlog): 8-byte big-endian UNIX time [us] + one raw MAVLink frame.
+
+Frames are cut here (so that corrupt bytes can be skipped and counted) and decoded by
+pymavlink (``MAVLink.decode``, which checks the CRC). A header-only pre-scan picks:
+
+* the autopilot: the (system, component) whose HEARTBEAT has an autopilot other than
+  MAV_AUTOPILOT_INVALID and a type other than GCS / onboard controller (a GCS is often system
+  255; mavtraj's own recordings hold its companion heartbeats under the vehicle's system id);
+* the position source: LOCAL_POSITION_NED (the EKF's local NED frame) where the autopilot
+  sends it, else GLOBAL_POSITION_INT converted to local NED about GPS_GLOBAL_ORIGIN (if logged
+  before the first fix) or the first fix (``mavtraj.frames.geodetic_to_ned``);
+* the setpoint source: SET_POSITION_TARGET_LOCAL_NED sent *to* the autopilot (what a companion
+  such as mavtraj commanded), else the autopilot's POSITION_TARGET_LOCAL_NED, else its
+  POSITION_TARGET_GLOBAL_INT.
+
+Times: ``t_s`` is the tlog stamp (the recording host's clock) in seconds since the first frame.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import struct
+from collections import Counter
+from collections.abc import Iterator
+from pathlib import Path
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from mavtraj.frames import Geodetic, geodetic_to_ned, ned_to_geodetic
+from mavtraj.link.base import LandedState
+from mavtraj.replay.detect import _TLOG_MAX_US, _TLOG_MIN_US
+from mavtraj.replay.modes import is_guided, mavlink_mode_name
+from mavtraj.replay.types import Setpoint, StateSample, Warnings
+
+__all__ = ["TlogReader"]
+
+log = logging.getLogger(__name__)
+M = mavlink
+
+_CHUNK = 1 << 20
+_ID_HEARTBEAT = M.MAVLINK_MSG_ID_HEARTBEAT
+_ID_LPOS = M.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+_ID_GPOS = M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+_ID_ATT = M.MAVLINK_MSG_ID_ATTITUDE
+_ID_ESS = M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
+_ID_SET_PT = M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED
+_ID_PT_LOCAL = M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED
+_ID_PT_GLOBAL = M.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT
+_ID_ORIGIN = M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN
+_LANDED = {
+    M.MAV_LANDED_STATE_UNDEFINED: LandedState.UNDEFINED.value,
+    M.MAV_LANDED_STATE_ON_GROUND: LandedState.ON_GROUND.value,
+    M.MAV_LANDED_STATE_IN_AIR: LandedState.IN_AIR.value,
+    M.MAV_LANDED_STATE_TAKEOFF: LandedState.TAKEOFF.value,
+    M.MAV_LANDED_STATE_LANDING: LandedState.LANDING.value,
+}
+# POSITION_TARGET_TYPEMASK bits (MAVLink common.xml)
+_IGN_POS, _IGN_VEL, _IGN_ACC = 0b111, 0b111000, 0b111000000
+_FRAME_LOCAL_NED = (M.MAV_FRAME_LOCAL_NED,)
+_NOT_AUTOPILOT_TYPES = (M.MAV_TYPE_GCS, M.MAV_TYPE_ONBOARD_CONTROLLER)
+
+
+def _record_len(buf: bytes | bytearray, off: int) -> int:
+    """Length of the record at ``off``; 0 if it is not a record, -1 if it runs past the end."""
+    if off + 11 > len(buf):
+        return -1
+    (stamp,) = struct.unpack_from(">Q", buf, off)
+    if not _TLOG_MIN_US <= stamp <= _TLOG_MAX_US:
+        return 0
+    magic = buf[off + 8]
+    plen = buf[off + 9]
+    if magic == 0xFE:
+        n = 16 + plen
+    elif magic == 0xFD:
+        n = 20 + plen + (13 if buf[off + 10] & 0x01 else 0)
+    else:
+        return 0
+    return n if off + n <= len(buf) else -1
+
+
+def _header(buf: bytes | bytearray, off: int) -> tuple[int, int, int]:
+    """(msgid, system, component) of the frame at record ``off``."""
+    if buf[off + 8] == 0xFE:
+        return buf[off + 13], buf[off + 11], buf[off + 12]
+    return (
+        buf[off + 15] | buf[off + 16] << 8 | buf[off + 17] << 16,
+        buf[off + 13],
+        buf[off + 14],
+    )
+
+
+class TlogReader:
+    format = "tlog"
+    time_base = "tlog stamps (recording host clock), s since the first frame"
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.warnings = Warnings()
+        self.bytes_total = self.path.stat().st_size
+        self._done = 0
+        self._mav = mavlink.MAVLink(None)
+        self._mav.robust_parsing = True
+        self.autopilot: tuple[int, int] | None = None
+        self.autopilot_code = 0
+        self.mav_type = 0
+        self.position_source = "LOCAL_POSITION_NED"
+        self.setpoint_source: str | None = None
+        self.frames = 0
+        self.skipped_bytes = 0
+
+    @property
+    def bytes_done(self) -> int:
+        return self._done
+
+    # ------------------------------------------------------------------ framing
+    def _records(self, count_skips: bool) -> Iterator[tuple[bytes | bytearray, int, int]]:
+        """(buffer, offset, length) of each record; skips and counts bytes that are not one."""
+        skipped = 0
+        with open(self.path, "rb") as f:
+            buf = b""
+            base = 0
+            eof = False
+            off = 0
+            while True:
+                if len(buf) - off < 300 and not eof:
+                    more = f.read(_CHUNK)
+                    base += off
+                    buf = buf[off:] + more
+                    off = 0
+                    eof = not more
+                    self._done = min(base, self.bytes_total)
+                if off >= len(buf):
+                    break
+                n = _record_len(buf, off)
+                if n > 0:
+                    yield buf, off, n
+                    off += n
+                    continue
+                if n < 0 and eof:  # a frame cut off at the end of the file
+                    if count_skips:
+                        self.warnings.add(
+                            "tlog-truncated",
+                            f"the last record is cut off ({len(buf) - off} bytes at the end "
+                            "of the file were not a whole frame: truncated log?)",
+                        )
+                    break
+                if n < 0:
+                    continue  # read more
+                # not a record: resynchronise on the next plausible stamp + start byte
+                nxt = off + 1
+                while nxt < len(buf) - 10 and _record_len(buf, nxt) == 0:
+                    nxt += 1
+                skipped += nxt - off
+                off = nxt
+        self._done = self.bytes_total
+        if count_skips and skipped:
+            self.skipped_bytes = skipped
+            self.warnings.add(
+                "tlog-skipped",
+                f"{skipped} bytes were not tlog records and were skipped (corrupt log?)",
+            )
+
+    def _decode(self, buf: bytes | bytearray, off: int, n: int) -> mavlink.MAVLink_message | None:
+        try:
+            return self._mav.decode(bytearray(buf[off + 8 : off + n]))
+        except Exception as exc:  # pymavlink raises MAVError and struct/Index errors on junk
+            self.warnings.add("tlog-bad-frame", f"undecodable MAVLink frames skipped ({exc})")
+            return None
+
+    # ------------------------------------------------------------------ pre-scan
+    def _prescan(self) -> None:
+        counts: Counter[tuple[int, int, int]] = Counter()
+        hb: Counter[tuple[int, int]] = Counter()
+        hb_info: dict[tuple[int, int], tuple[int, int]] = {}
+        set_targets: Counter[int] = Counter()
+        for buf, off, n in self._records(count_skips=False):
+            msgid, sysid, compid = _header(buf, off)
+            counts[(msgid, sysid, compid)] += 1
+            if msgid == _ID_HEARTBEAT:
+                msg = self._decode(buf, off, n)
+                if msg is None:
+                    continue
+                if msg.autopilot == M.MAV_AUTOPILOT_INVALID or msg.type in _NOT_AUTOPILOT_TYPES:
+                    continue
+                hb[(sysid, compid)] += 1
+                hb_info[(sysid, compid)] = (msg.autopilot, msg.type)
+            elif msgid == _ID_SET_PT:
+                msg = self._decode(buf, off, n)
+                if msg is not None:
+                    set_targets[msg.target_system] += 1
+        self.frames = sum(counts.values())
+        if not hb:
+            self.warnings.add(
+                "tlog-no-autopilot",
+                "no autopilot HEARTBEAT in the log: modes and arming are unknown; using the "
+                "system that sends the most position messages",
+            )
+            pos = Counter(
+                {(s, c): k for (m, s, c), k in counts.items() if m in (_ID_LPOS, _ID_GPOS)}
+            )
+            self.autopilot = pos.most_common(1)[0][0] if pos else None
+        else:
+            self.autopilot, _ = hb.most_common(1)[0]
+            self.autopilot_code, self.mav_type = hb_info[self.autopilot]
+            if len(hb) > 1:
+                others = ", ".join(f"{s}/{c}" for (s, c) in hb if (s, c) != self.autopilot)
+                self.warnings.add(
+                    "tlog-several-autopilots",
+                    f"several autopilots in the log; replaying system/component "
+                    f"{self.autopilot[0]}/{self.autopilot[1]}, ignoring {others}",
+                )
+        if self.autopilot is None:
+            return
+        sysid, compid = self.autopilot
+        if counts[(_ID_LPOS, sysid, compid)] == 0:
+            self.position_source = "GLOBAL_POSITION_INT"
+            if counts[(_ID_GPOS, sysid, compid)] == 0:
+                self.position_source = "none"
+        if set_targets[sysid] > 0:
+            self.setpoint_source = "SET_POSITION_TARGET_LOCAL_NED"
+        elif counts[(_ID_PT_LOCAL, sysid, compid)] > 0:
+            self.setpoint_source = "POSITION_TARGET_LOCAL_NED"
+        elif counts[(_ID_PT_GLOBAL, sysid, compid)] > 0:
+            self.setpoint_source = "POSITION_TARGET_GLOBAL_INT"
+
+    # ------------------------------------------------------------------ events
+    def events(self) -> Iterator[StateSample | Setpoint]:
+        self._prescan()
+        if self.autopilot is None:
+            self.warnings.add("tlog-no-position", "no position messages in the log")
+            # still run through the file so truncation/corruption warnings are reported
+            for _ in self._records(count_skips=True):
+                pass
+            return
+        if self.position_source == "none":
+            self.warnings.add(
+                "tlog-no-position",
+                "the autopilot sent neither LOCAL_POSITION_NED nor GLOBAL_POSITION_INT",
+            )
+        ap_sys, ap_comp = self.autopilot
+        wanted_from_ap = {_ID_HEARTBEAT, _ID_ATT, _ID_ESS, _ID_ORIGIN}
+        if self.position_source == "LOCAL_POSITION_NED":
+            wanted_from_ap.add(_ID_LPOS)
+        elif self.position_source == "GLOBAL_POSITION_INT":
+            wanted_from_ap.add(_ID_GPOS)
+        sp_src = self.setpoint_source
+        if sp_src == "POSITION_TARGET_LOCAL_NED":
+            wanted_from_ap.add(_ID_PT_LOCAL)
+        elif sp_src == "POSITION_TARGET_GLOBAL_INT":
+            wanted_from_ap.add(_ID_PT_GLOBAL)
+            # the local frame's geodetic origin, from GLOBAL_POSITION_INT paired with the
+            # LOCAL_POSITION_NED just before it (where GPS_GLOBAL_ORIGIN is not logged)
+            wanted_from_ap.add(_ID_GPOS)
+        last_local: tuple[float, tuple[float, float, float]] | None = None
+        t0_us: int | None = None
+        mode = "UNKNOWN"
+        guided = False
+        armed: bool | None = None
+        landed: str | None = None
+        hb_t: float | None = None
+        roll = pitch = yaw = None
+        origin: Geodetic | None = None
+        for buf, off, n in self._records(count_skips=True):
+            msgid, sysid, compid = _header(buf, off)
+            from_ap = sysid == ap_sys and compid == ap_comp
+            if not (
+                (from_ap and msgid in wanted_from_ap)
+                or (msgid == _ID_SET_PT and sp_src == "SET_POSITION_TARGET_LOCAL_NED")
+            ):
+                continue
+            msg = self._decode(buf, off, n)
+            if msg is None:
+                continue
+            (stamp_us,) = struct.unpack_from(">Q", buf, off)
+            if t0_us is None:
+                t0_us = stamp_us
+            t = (stamp_us - t0_us) * 1e-6
+            if msgid == _ID_HEARTBEAT:
+                hb_t = t
+                mode = mavlink_mode_name(msg.autopilot, msg.type, msg.base_mode, msg.custom_mode)
+                guided = is_guided(mode)
+                armed = bool(msg.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+            elif msgid == _ID_ATT:
+                roll, pitch, yaw = msg.roll, msg.pitch, msg.yaw
+            elif msgid == _ID_ESS:
+                landed = _LANDED.get(msg.landed_state, LandedState.UNDEFINED.value)
+            elif msgid == _ID_LPOS:
+                last_local = (t, (msg.x, msg.y, msg.z))
+                yield StateSample(
+                    t,
+                    (msg.x, msg.y, msg.z),
+                    (msg.vx, msg.vy, msg.vz),
+                    yaw,
+                    roll,
+                    pitch,
+                    mode,
+                    guided,
+                    armed,
+                    landed,
+                    hb_t,
+                    msg.time_boot_ms * 1e-3,
+                )
+            elif msgid == _ID_ORIGIN:
+                if origin is None:
+                    origin = self._geodetic(msg.latitude, msg.longitude, msg.altitude * 1e-3)
+            elif msgid == _ID_GPOS:
+                if msg.lat == 0 and msg.lon == 0:
+                    continue  # no fix yet
+                here = self._geodetic(msg.lat, msg.lon, msg.alt * 1e-3)
+                if here is None:
+                    continue
+                if self.position_source == "LOCAL_POSITION_NED":
+                    if origin is None and last_local is not None and t - last_local[0] < 0.1:
+                        lp = last_local[1]
+                        origin = ned_to_geodetic((-lp[0], -lp[1], -lp[2]), here)
+                    continue
+                if origin is None:
+                    origin = here
+                ned = geodetic_to_ned(here, origin)
+                yield StateSample(
+                    t,
+                    (float(ned[0]), float(ned[1]), float(ned[2])),
+                    (msg.vx * 0.01, msg.vy * 0.01, msg.vz * 0.01),
+                    yaw if yaw is not None else _hdg(msg.hdg),
+                    roll,
+                    pitch,
+                    mode,
+                    guided,
+                    armed,
+                    landed,
+                    hb_t,
+                    msg.time_boot_ms * 1e-3,
+                )
+            elif msgid == _ID_SET_PT:
+                if msg.target_system != ap_sys:
+                    continue
+                if msg.coordinate_frame not in _FRAME_LOCAL_NED:
+                    self.warnings.add(
+                        "tlog-sp-frame",
+                        f"SET_POSITION_TARGET_LOCAL_NED in frame {msg.coordinate_frame} "
+                        "(not MAV_FRAME_LOCAL_NED) ignored",
+                    )
+                    continue
+                yield _local_setpoint(t, msg, "SET_POSITION_TARGET_LOCAL_NED")
+            elif msgid == _ID_PT_LOCAL:
+                if msg.coordinate_frame not in _FRAME_LOCAL_NED:
+                    continue
+                yield _local_setpoint(t, msg, "POSITION_TARGET_LOCAL_NED")
+            elif msgid == _ID_PT_GLOBAL:
+                if origin is None:
+                    continue
+                tgt = self._geodetic(msg.lat_int, msg.lon_int, msg.alt)
+                if tgt is None:
+                    continue
+                if msg.coordinate_frame != M.MAV_FRAME_GLOBAL_INT:
+                    # relative-altitude frames: compare horizontally only, see the warning
+                    self.warnings.add(
+                        "tlog-sp-relalt",
+                        "POSITION_TARGET_GLOBAL_INT altitude is relative to home or terrain: "
+                        "its down component is taken relative to the first fix",
+                    )
+                    tgt = Geodetic(tgt.lat_deg, tgt.lon_deg, origin.alt_m + msg.alt)
+                ned = geodetic_to_ned(tgt, origin)
+                vel = (msg.vx, msg.vy, msg.vz) if not msg.type_mask & _IGN_VEL else None
+                yield Setpoint(
+                    t,
+                    (float(ned[0]), float(ned[1]), float(ned[2])),
+                    vel,
+                    None,
+                    "POSITION_TARGET_GLOBAL_INT",
+                )
+
+    def _geodetic(self, lat_e7: int, lon_e7: int, alt_m: float) -> Geodetic | None:
+        lat, lon = lat_e7 * 1e-7, lon_e7 * 1e-7
+        if not (-90 <= lat <= 90 and -180 <= lon <= 180 and math.isfinite(alt_m)):
+            self.warnings.add(
+                "tlog-bad-geodetic", f"implausible latitude/longitude skipped ({lat}, {lon})"
+            )
+            return None
+        return Geodetic(lat, lon, alt_m)
+
+
+def _hdg(cdeg: int) -> float | None:
+    return None if cdeg == 65535 else math.radians(cdeg * 0.01)
+
+
+def _local_setpoint(t: float, msg: mavlink.MAVLink_message, source: str) -> Setpoint:
+    mask = msg.type_mask
+    pos = None if mask & _IGN_POS == _IGN_POS else (msg.x, msg.y, msg.z)
+    vel = None if mask & _IGN_VEL == _IGN_VEL else (msg.vx, msg.vy, msg.vz)
+    acc = None if mask & _IGN_ACC == _IGN_ACC else (msg.afx, msg.afy, msg.afz)
+    return Setpoint(t, pos, vel, acc, source)

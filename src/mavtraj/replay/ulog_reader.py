@@ -1,0 +1,347 @@
+"""PX4 ULog: the definitions section through pyulog, the data section streamed in chunks.
+
+pyulog (``ULog(..., parse_header_only=True)``) reads the header, formats, info and parameters;
+its ``_MessageAddLogged`` gives each subscription's numpy dtype. pyulog's full parse keeps every
+selected topic in memory, so the data section is cut here, 1 MiB at a time, and each chunk's
+samples are decoded with numpy and emitted in time order (memory flat in log length).
+
+Topics (PX4-Autopilot msg/*.msg): ``vehicle_local_position`` (x, y, z, vx, vy, vz [m, m/s, NED],
+``heading`` (``yaw`` before v1.10), ``xy_valid``/``z_valid``), ``vehicle_attitude`` (``q``,
+body FRD to NED), ``vehicle_status`` (``nav_state``, ``arming_state`` 2 = armed),
+``vehicle_land_detected`` (``landed``), and setpoints from ``trajectory_setpoint`` (position,
+velocity, acceleration; NaN = not set), else ``vehicle_local_position_setpoint``.
+Time: ULog timestamps, the PX4 boot clock [us] -> s.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import logging
+import math
+import struct
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from pyulog import ULog
+
+from mavtraj.link.base import LandedState
+from mavtraj.replay.modes import is_guided, px4_nav_state_name, quat_to_euler
+from mavtraj.replay.types import LogFormatError, Setpoint, StateSample, Warnings
+
+__all__ = ["UlogReader"]
+
+log = logging.getLogger(__name__)
+
+_CHUNK = 1 << 20
+_HDR = struct.Struct("<HB")
+_TOPICS = (
+    "vehicle_local_position",
+    "vehicle_attitude",
+    "vehicle_status",
+    "vehicle_land_detected",
+    "trajectory_setpoint",
+    "vehicle_local_position_setpoint",
+)
+_A, _D, _L, _C, _S, _O, _R = (ord(c) for c in "ADLCSOR")
+_KNOWN_TYPES = {ord(c) for c in "FDIMPQARSOLCB"}
+
+
+def _col(a: NDArray[Any], *names: str) -> NDArray[np.float64] | None:
+    for n in names:
+        if a.dtype.names is not None and n in a.dtype.names:
+            return a[n].astype(np.float64)
+    return None
+
+
+def _vec(a: NDArray[Any], *groups: tuple[str, str, str]) -> NDArray[np.float64] | None:
+    for g in groups:
+        cols = [_col(a, n) for n in g]
+        if all(c is not None for c in cols):
+            return np.stack(cols, axis=-1)  # type: ignore[arg-type]
+    return None
+
+
+class UlogReader:
+    format = "ulog"
+    time_base = "PX4 boot clock (ULog timestamps), s"
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.warnings = Warnings()
+        self.bytes_total = self.path.stat().st_size
+        self._done = 0
+        self.setpoint_source: str | None = None
+        self.info: dict[str, Any] = {}
+
+    @property
+    def bytes_done(self) -> int:
+        return self._done
+
+    def _definitions(self) -> tuple[dict[str, Any], int]:
+        out = io.StringIO()
+        try:
+            with contextlib.redirect_stdout(out):
+                u = ULog(str(self.path), parse_header_only=True)
+        except Exception as exc:  # pyulog raises ULogException, struct.error, ...
+            raise LogFormatError(f"{self.path}: ULog header/definitions unreadable: {exc}") from None
+        for line in out.getvalue().splitlines():
+            if line.strip():
+                self.warnings.add("ulog-pyulog:" + line[:40], f"pyulog: {line.strip()}")
+        self.info = {
+            k: v for k, v in u.msg_info_dict.items() if k in ("sys_name", "ver_sw", "sys_mcu")
+        }
+        formats = u.message_formats
+        # where the definitions end: the first 'A', 'L' or 'C' message after the header
+        with open(self.path, "rb") as f:
+            f.seek(16)
+            off = 16
+            while True:
+                h = f.read(3)
+                if len(h) < 3:
+                    break
+                size, typ = _HDR.unpack(h)
+                if typ in (_A, _L, _C):
+                    break
+                f.seek(size, 1)
+                off += 3 + size
+        return formats, off
+
+    def events(self) -> Iterator[StateSample | Setpoint]:
+        formats, data_off = self._definitions()
+        subs: dict[int, Any] = {}  # msg_id -> pyulog _MessageAddLogged
+        names: dict[int, str] = {}
+        ignored: set[int] = set()
+        bufs: dict[str, bytearray] = {t: bytearray() for t in _TOPICS}
+        carry: dict[str, Any] = {
+            "status_t": -1.0,
+            "nav": -1,
+            "armed": None,
+            "landed": None,
+            "q": None,
+            "last_t": -math.inf,
+        }
+        dropouts = 0
+        corrupt = 0
+        with open(self.path, "rb") as f:
+            f.seek(data_off)
+            pending = b""
+            pos = data_off
+            while True:
+                more = f.read(_CHUNK)
+                buf = pending + more
+                n = len(buf)
+                off = 0
+                while off + 3 <= n:
+                    size, typ = _HDR.unpack_from(buf, off)
+                    end = off + 3 + size
+                    if typ not in _KNOWN_TYPES or size == 0:
+                        corrupt += 1
+                        # resynchronise: the next sync marker, or one byte on
+                        k = buf.find(ULog.SYNC_BYTES, off + 1)
+                        off = k if k >= 0 else off + 1
+                        continue
+                    if end > n:
+                        break
+                    if typ == _D:
+                        (mid,) = struct.unpack_from("<H", buf, off + 3)
+                        name = names.get(mid)
+                        if name is not None:
+                            sub = subs[mid]
+                            item = sub.dtype.itemsize
+                            if size - 2 >= item:
+                                bufs[name] += buf[off + 5 : off + 5 + item]
+                            else:
+                                corrupt += 1
+                        elif mid not in ignored:
+                            corrupt += 1
+                    elif typ == _A:
+                        try:
+                            sub = ULog._MessageAddLogged(buf[off + 3 : end], None, formats)
+                        except Exception:  # unknown format name or garbage
+                            corrupt += 1
+                        else:
+                            if sub.message_name in _TOPICS and sub.multi_id == 0:
+                                subs[sub.msg_id] = sub
+                                names[sub.msg_id] = sub.message_name
+                            else:
+                                ignored.add(sub.msg_id)
+                    elif typ == _O:
+                        dropouts += 1
+                    off = end
+                pending = buf[off:]
+                pos += len(more)
+                self._done = min(pos, self.bytes_total)
+                if self.setpoint_source is None and names:
+                    have = set(names.values())
+                    self.setpoint_source = (
+                        "trajectory_setpoint"
+                        if "trajectory_setpoint" in have
+                        else "vehicle_local_position_setpoint"
+                        if "vehicle_local_position_setpoint" in have
+                        else ""
+                    )
+                yield from self._emit(bufs, subs, names, carry)
+                if not more:
+                    break
+        if pending:
+            self.warnings.add(
+                "ulog-truncated",
+                f"the last {len(pending)} bytes are not a whole ULog message (truncated log?)",
+            )
+        if corrupt:
+            self.warnings.add(
+                "ulog-corrupt", f"{corrupt} corrupt or unknown ULog messages were skipped"
+            )
+        if dropouts:
+            self.warnings.add("ulog-dropouts", f"the logger recorded {dropouts} dropouts")
+        if "vehicle_local_position" not in names.values():
+            self.warnings.add(
+                "ulog-no-position", "the log has no vehicle_local_position: no state timeline"
+            )
+        if "vehicle_status" not in names.values():
+            self.warnings.add("ulog-no-status", "no vehicle_status: modes and arming unknown")
+
+    def _emit(
+        self,
+        bufs: dict[str, bytearray],
+        subs: dict[int, Any],
+        names: dict[int, str],
+        carry: dict[str, Any],
+    ) -> Iterator[StateSample | Setpoint]:
+        dtypes = {names[m]: subs[m].dtype for m in subs}
+        arr: dict[str, NDArray[Any]] = {}
+        for topic, b in bufs.items():
+            if b and topic in dtypes:
+                dt = dtypes[topic]
+                k = len(b) // dt.itemsize
+                arr[topic] = np.frombuffer(bytes(b[: k * dt.itemsize]), dtype=dt)
+                del b[:]
+        # status-like topics: (time, value) steps applied in time order
+        st = arr.get("vehicle_status")
+        st_t = st["timestamp"].astype(np.float64) * 1e-6 if st is not None else np.empty(0)
+        ld = arr.get("vehicle_land_detected")
+        ld_t = ld["timestamp"].astype(np.float64) * 1e-6 if ld is not None else np.empty(0)
+        att = arr.get("vehicle_attitude")
+        att_t = att["timestamp"].astype(np.float64) * 1e-6 if att is not None else np.empty(0)
+        att_q = _vec4(att) if att is not None else None
+
+        events: list[tuple[float, int, StateSample | Setpoint]] = []
+        lp = arr.get("vehicle_local_position")
+        if lp is not None:
+            t = lp["timestamp"].astype(np.float64) * 1e-6
+            p = _vec(lp, ("x", "y", "z"))
+            v = _vec(lp, ("vx", "vy", "vz"))
+            hdg = _col(lp, "heading", "yaw")
+            valid = np.ones(len(t), dtype=bool)
+            for flag in ("xy_valid", "z_valid"):
+                c = _col(lp, flag)
+                if c is not None:
+                    valid &= c != 0
+            if not np.all(valid):
+                self.warnings.add(
+                    "ulog-invalid-pos",
+                    "vehicle_local_position samples flagged invalid (xy_valid/z_valid) skipped",
+                )
+            ist = np.searchsorted(st_t, t, side="right") - 1
+            ild = np.searchsorted(ld_t, t, side="right") - 1
+            iat = np.searchsorted(att_t, t, side="right") - 1
+            assert p is not None and v is not None
+            for k in range(len(t)):
+                if not valid[k]:
+                    continue
+                if ist[k] >= 0:
+                    assert st is not None
+                    row = st[ist[k]]
+                    carry["nav"] = int(row["nav_state"])
+                    carry["armed"] = int(row["arming_state"]) == 2
+                if ild[k] >= 0:
+                    assert ld is not None
+                    carry["landed"] = (
+                        LandedState.ON_GROUND.value
+                        if ld[ild[k]]["landed"]
+                        else LandedState.IN_AIR.value
+                    )
+                roll = pitch = None
+                yaw = None if hdg is None or not math.isfinite(hdg[k]) else float(hdg[k])
+                if iat[k] >= 0 and att_q is not None:
+                    carry["q"] = att_q[iat[k]]
+                q = carry["q"]
+                if q is not None:
+                    roll, pitch, yq = quat_to_euler(*q)
+                    if yaw is None:
+                        yaw = yq
+                mode = px4_nav_state_name(carry["nav"]) if carry["nav"] >= 0 else "UNKNOWN"
+                events.append(
+                    (
+                        float(t[k]),
+                        1,
+                        StateSample(
+                            float(t[k]),
+                            (float(p[k, 0]), float(p[k, 1]), float(p[k, 2])),
+                            (float(v[k, 0]), float(v[k, 1]), float(v[k, 2])),
+                            yaw,
+                            roll,
+                            pitch,
+                            mode,
+                            is_guided(mode),
+                            carry["armed"],
+                            carry["landed"],
+                            None,
+                            float(t[k]),
+                        ),
+                    )
+                )
+        # the status after this chunk's last sample carries into the next chunk
+        if st is not None and len(st):
+            carry["nav"] = int(st[-1]["nav_state"])
+            carry["armed"] = int(st[-1]["arming_state"]) == 2
+        if ld is not None and len(ld):
+            carry["landed"] = (
+                LandedState.ON_GROUND.value if ld[-1]["landed"] else LandedState.IN_AIR.value
+            )
+        if att_q is not None and len(att_q):
+            carry["q"] = att_q[-1]
+        src = self.setpoint_source
+        sp = arr.get(src) if src else None
+        if sp is not None:
+            t = sp["timestamp"].astype(np.float64) * 1e-6
+            pp = _vec(sp, ("position[0]", "position[1]", "position[2]"), ("x", "y", "z"))
+            vv = _vec(sp, ("velocity[0]", "velocity[1]", "velocity[2]"), ("vx", "vy", "vz"))
+            aa = _vec(
+                sp,
+                ("acceleration[0]", "acceleration[1]", "acceleration[2]"),
+                ("acc_x", "acc_y", "acc_z"),
+            )
+            assert src is not None
+            for k in range(len(t)):
+                events.append(
+                    (
+                        float(t[k]),
+                        0,
+                        Setpoint(float(t[k]), _opt3(pp, k), _opt3(vv, k), _opt3(aa, k), src),
+                    )
+                )
+        events.sort(key=lambda e: (e[0], e[1]))
+        for _, _, ev in events:
+            yield ev
+
+
+def _vec4(a: NDArray[Any]) -> NDArray[np.float64] | None:
+    cols = [_col(a, f"q[{i}]") for i in range(4)]
+    if any(c is None for c in cols):
+        return None
+    return np.stack(cols, axis=-1)  # type: ignore[arg-type]
+
+
+def _opt3(a: NDArray[np.float64] | None, k: int) -> tuple[float, float, float] | None:
+    """Row k as a tuple, or None if absent or not all finite (PX4: NaN = not controlled)."""
+    if a is None:
+        return None
+    x, y, z = float(a[k, 0]), float(a[k, 1]), float(a[k, 2])
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        return None
+    return (x, y, z)
