@@ -141,10 +141,10 @@ class DataflashReader:
                                 form.split(b"\x00")[0].decode("ascii"),
                                 cols.split(b"\x00")[0].decode("ascii"),
                             )
-                            fm = _Fmt(df)
-                            if fm.struct.size + 3 != flen:
+                            new = _Fmt(df)
+                            if new.struct.size + 3 != flen:
                                 raise ValueError("length does not match the format")
-                            fmts[ftype] = fm
+                            fmts[ftype] = new
                         except Exception:  # corrupt FMT: skip one byte and resync
                             skipped += 1
                             off += 1
@@ -319,7 +319,7 @@ class DataflashReader:
         for key, typ in _VEHICLES.items():
             if text.startswith(key) or f" {key}" in text:
                 self.vehicle = key.replace("APM:", "Ardu")
-                return typ
+                return int(typ)
         return None
 
 

@@ -56,9 +56,7 @@ def px4_nav_state_name(nav_state: int) -> str:
 
 def ardupilot_mode_name(mav_type: int | None, number: int) -> str:
     """ArduPilot's own name for mode ``number`` on a vehicle of ``mav_type`` (Copter if None)."""
-    mapping = mavutil.mode_mapping_bynumber(
-        M.MAV_TYPE_QUADROTOR if mav_type is None else mav_type
-    )
+    mapping = mavutil.mode_mapping_bynumber(M.MAV_TYPE_QUADROTOR if mav_type is None else mav_type)
     if mapping is None:
         mapping = mavutil.mode_mapping_acm
     return str(mapping.get(number, f"MODE{number}"))

@@ -87,7 +87,9 @@ class UlogReader:
             with contextlib.redirect_stdout(out):
                 u = ULog(str(self.path), parse_header_only=True)
         except Exception as exc:  # pyulog raises ULogException, struct.error, ...
-            raise LogFormatError(f"{self.path}: ULog header/definitions unreadable: {exc}") from None
+            raise LogFormatError(
+                f"{self.path}: ULog header/definitions unreadable: {exc}"
+            ) from None
         for line in out.getvalue().splitlines():
             if line.strip():
                 self.warnings.add("ulog-pyulog:" + line[:40], f"pyulog: {line.strip()}")
