@@ -7,7 +7,7 @@
   the paper's ``m dv/dt = T - kd v + m g`` with T along the body z axis b (a multirotor), so
   ``P (a - g) = -(kd/m) P v`` with ``P = I - b b^T`` removes the unknown thrust magnitude. Each
   pair (a, v) comes from velocity differences over at least ``min_dt_s``. The 95 % confidence
-  interval is a delete-one-block jackknife over 10 s blocks (samples within a block are
+  interval is a delete-one-block jackknife over 2 s blocks (samples within a block are
   correlated, so the naive least-squares error would be far too small). Blocks are merged in
   pairs when there are more than 512, so memory stays flat.
 * :class:`Decimator`: a bounded sample buffer for plots and per-segment plans: when full, every
@@ -80,7 +80,7 @@ def body_z_ned(roll: float, pitch: float, yaw: float) -> tuple[float, float, flo
 class DragFit:
     """Streaming estimate of theta = kd/m [1/s]; see the module docstring."""
 
-    BLOCK_S = 10.0
+    BLOCK_S = 2.0
     MAX_BLOCKS = 512
 
     def __init__(self, gravity_m_s2: float = 9.81) -> None:
@@ -143,7 +143,7 @@ class DragFit:
         if n < 50 or len(blocks) < 5:
             out["reason"] = (
                 f"too little airborne data with attitude ({int(n)} samples in {len(blocks)} "
-                "blocks of 10 s; need 50 samples and 5 blocks)"
+                f"blocks of {self.BLOCK_S:g} s; need 50 samples and 5 blocks)"
             )
             return out
         rms = math.sqrt(sxx / n)

@@ -13,7 +13,11 @@ pymavlink (``MAVLink.decode``, which checks the CRC). A header-only pre-scan pic
   such as mavtraj commanded), else the autopilot's POSITION_TARGET_LOCAL_NED, else its
   POSITION_TARGET_GLOBAL_INT.
 
-Times: ``t_s`` is the tlog stamp (the recording host's clock) in seconds since the first frame.
+Times: ``t_s`` is the autopilot's boot clock: a position sample's own ``time_boot_ms``; other
+messages get their tlog stamp (the recording host's clock) plus the latest (boot - host) offset
+seen on an autopilot-stamped message, so a tlog and the DataFlash log of the same session share
+one clock, and a simulator running faster than real time keeps its own time. Logs whose
+autopilot stamps are all zero fall back to the host clock (seconds since the first frame).
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ log = logging.getLogger(__name__)
 M = mavlink
 
 _CHUNK = 1 << 20
+_OFFSET_DECAY = 0.05  # [s/s]
 _ID_HEARTBEAT = M.MAVLINK_MSG_ID_HEARTBEAT
 _ID_LPOS = M.MAVLINK_MSG_ID_LOCAL_POSITION_NED
 _ID_GPOS = M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
@@ -92,7 +97,7 @@ def _header(buf: bytes | bytearray, off: int) -> tuple[int, int, int]:
 
 class TlogReader:
     format = "tlog"
-    time_base = "tlog stamps (recording host clock), s since the first frame"
+    time_base = "autopilot boot clock (time_boot_ms), s"
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
@@ -254,6 +259,8 @@ class TlogReader:
             wanted_from_ap.add(_ID_GPOS)
         last_local: tuple[float, tuple[float, float, float]] | None = None
         t0_us: int | None = None
+        offset: float | None = None  # autopilot boot time - host time [s]
+        offset_host = 0.0
         mode = "UNKNOWN"
         guided = False
         armed: bool | None = None
@@ -275,9 +282,28 @@ class TlogReader:
             (stamp_us,) = struct.unpack_from(">Q", buf, off)
             if t0_us is None:
                 t0_us = stamp_us
-            t = (stamp_us - t0_us) * 1e-6
+            host = (stamp_us - t0_us) * 1e-6
+            if from_ap and msgid in (_ID_LPOS, _ID_GPOS, _ID_ATT) and msg.time_boot_ms > 0:
+                # the lower envelope of the receive delay: (boot - host) is largest when the
+                # delay is smallest; it may fall by 0.05 s per s (an autopilot clock running
+                # slower than the host's, e.g. PX4 lockstep SITL at 0.98)
+                new = msg.time_boot_ms * 1e-3 - host
+                if offset is None or new > offset - _OFFSET_DECAY * (host - offset_host):
+                    offset = new
+                else:
+                    offset -= _OFFSET_DECAY * (host - offset_host)
+                offset_host = host
+            if offset is None and from_ap and msgid in (_ID_LPOS, _ID_GPOS, _ID_ATT):
+                if self.time_base != "recording host clock, s since the first frame":
+                    self.warnings.add(
+                        "tlog-host-clock",
+                        "the autopilot's time_boot_ms is 0: times are the recording host's",
+                    )
+                    self.time_base = "recording host clock, s since the first frame"
+                offset = 0.0
+            t = host + (offset or 0.0)
             if msgid == _ID_HEARTBEAT:
-                hb_t = t
+                hb_t = host
                 mode = mavlink_mode_name(msg.autopilot, msg.type, msg.base_mode, msg.custom_mode)
                 guided = is_guided(mode)
                 armed = bool(msg.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -299,7 +325,8 @@ class TlogReader:
                     armed,
                     landed,
                     hb_t,
-                    msg.time_boot_ms * 1e-3,
+                    msg.time_boot_ms * 1e-3 if msg.time_boot_ms > 0 else None,
+                    host,
                 )
             elif msgid == _ID_ORIGIN:
                 if origin is None:
@@ -330,7 +357,8 @@ class TlogReader:
                     armed,
                     landed,
                     hb_t,
-                    msg.time_boot_ms * 1e-3,
+                    msg.time_boot_ms * 1e-3 if msg.time_boot_ms > 0 else None,
+                    host,
                 )
             elif msgid == _ID_SET_PT:
                 if msg.target_system != ap_sys:

@@ -32,8 +32,8 @@ class LogFormatError(MavtrajError, ValueError):
 class StateSample:
     """One position/velocity estimate with the vehicle status that held at its time.
 
-    ``armed`` / ``landed`` are None where the log does not say; ``heartbeat_t_s`` is the time of
-    the last autopilot HEARTBEAT (tlogs only; None where the format has no link heartbeat).
+    ``armed`` / ``landed`` are None where the log does not say; ``heartbeat_t_s`` is the host
+    time of the last autopilot HEARTBEAT (tlogs only; None where the format has no heartbeat).
     """
 
     t_s: float
@@ -46,8 +46,9 @@ class StateSample:
     guided: bool  # the companion-controlled mode: PX4 OFFBOARD, ArduPilot GUIDED
     armed: bool | None
     landed: str | None  # a mavtraj.link.base.LandedState value, or None
-    heartbeat_t_s: float | None = None
+    heartbeat_t_s: float | None = None  # on the recording host's clock, like host_t_s
     autopilot_t_s: float | None = None  # the autopilot's own stamp, for derivatives (jitter-free)
+    host_t_s: float | None = None  # tlogs: the recording host's stamp [s since the first frame]
 
 
 @dataclass(frozen=True, slots=True)

@@ -38,12 +38,17 @@ def _landed(value: str | None) -> LandedState:
 def replay_decide(inp: WatchdogInput, limits: WatchdogLimits) -> Decision:
     """The live watchdog's decision for a recorded state.
 
-    Heartbeat age: since the log's last autopilot HEARTBEAT (tlogs); formats without a link
-    heartbeat (ULog, DataFlash, CSV) are written by the autopilot itself, so the link is taken
-    as alive (age 0). Telemetry age: since the state sample. Unknown arming is taken as armed.
+    Heartbeat age: since the log's last autopilot HEARTBEAT, on the host clock (tlogs); formats
+    without a link heartbeat (ULog, DataFlash, CSV) are written by the autopilot itself, so the
+    link is taken as alive (age 0). Telemetry age: since the state sample. Unknown arming is
+    taken as armed.
     """
     s = inp.state
-    hb_age = 0.0 if s.heartbeat_t_s is None else max(0.0, inp.t_s - s.heartbeat_t_s)
+    hb_age = 0.0
+    if s.heartbeat_t_s is not None:
+        # live, heartbeat ages are on the companion's wall clock: the tlog's host stamps
+        host_now = (s.host_t_s if s.host_t_s is not None else s.t_s) + (inp.t_s - s.t_s)
+        hb_age = max(0.0, host_now - s.heartbeat_t_s)
     tel_age = max(0.0, inp.t_s - s.t_s)
     vs = VehicleState(
         position_ned_m=s.position_ned_m,
