@@ -40,10 +40,12 @@ class _CountingFile:
     def __init__(self, path: Path) -> None:
         self.f = open(path, encoding="utf-8", errors="replace", newline="")  # noqa: SIM115
         self.done = 0
+        self.lineno = 0
 
     def __iter__(self) -> Iterator[str]:
         for line in self.f:
             self.done += len(line)
+            self.lineno += 1
             if line.lstrip().startswith("#"):
                 continue
             yield line
@@ -81,9 +83,8 @@ class CsvReader:
             if unknown:
                 self.warnings.add("csv-unknown-cols", f"unknown CSV columns ignored: {unknown}")
             idx = {c: i for i, c in enumerate(cols)}
-            line = 1
             for row in rows:
-                line += 1
+                line = cf.lineno
                 if not row or all(not c.strip() for c in row):
                     continue
                 try:
@@ -100,7 +101,10 @@ class CsvReader:
             i = idx.get(name)
             if i is None or i >= len(row) or not row[i].strip():
                 return None
-            return float(row[i])
+            try:
+                return float(row[i])
+            except ValueError:
+                raise ValueError(f"{name} = {row[i]!r} is not a number") from None
 
         def req(name: str) -> float:
             v = num(name)

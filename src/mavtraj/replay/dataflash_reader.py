@@ -26,6 +26,8 @@ logs is GPS time of week: then the boot-time ``T`` field is used.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import logging
 import math
 import struct
@@ -134,13 +136,15 @@ class DataflashReader:
                             break
                         try:
                             ftype, flen, name, form, cols = _FMT_STRUCT.unpack_from(buf, off + 3)
-                            df = DFFormat(
-                                ftype,
-                                name.split(b"\x00")[0].decode("ascii"),
-                                flen,
-                                form.split(b"\x00")[0].decode("ascii"),
-                                cols.split(b"\x00")[0].decode("ascii"),
-                            )
+                            # DFFormat prints (stdout) before raising on a bad format char
+                            with contextlib.redirect_stdout(io.StringIO()):
+                                df = DFFormat(
+                                    ftype,
+                                    name.split(b"\x00")[0].decode("ascii"),
+                                    flen,
+                                    form.split(b"\x00")[0].decode("ascii"),
+                                    cols.split(b"\x00")[0].decode("ascii"),
+                                )
                             new = _Fmt(df)
                             if new.struct.size + 3 != flen:
                                 raise ValueError("length does not match the format")

@@ -1,8 +1,8 @@
 """PX4 ULog: the definitions section through pyulog, the data section streamed in chunks.
 
-pyulog (``ULog(..., parse_header_only=True)``) reads the header, formats, info and parameters;
-its ``_MessageAddLogged`` gives each subscription's numpy dtype. pyulog's full parse keeps every
-selected topic in memory, so the data section is cut here, 1 MiB at a time, and each chunk's
+pyulog parses each format definition (``ULog.MessageFormat``) and gives each subscription's
+numpy dtype (``ULog._MessageAddLogged``, which flattens nested types). pyulog's full parse keeps
+every selected topic in memory, so the file is walked here, 1 MiB at a time, and each chunk's
 samples are decoded with numpy and emitted in time order (memory flat in log length).
 
 Topics (PX4-Autopilot msg/*.msg): ``vehicle_local_position`` (x, y, z, vx, vy, vz [m, m/s, NED],
@@ -15,8 +15,6 @@ Time: ULog timestamps, the PX4 boot clock [us] -> s.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import logging
 import math
 import struct
@@ -30,6 +28,7 @@ from pyulog import ULog
 
 from mavtraj.link.base import LandedState
 from mavtraj.replay.modes import is_guided, px4_nav_state_name, quat_to_euler
+from mavtraj.replay.detect import ULOG_MAGIC, first_bytes_text
 from mavtraj.replay.types import LogFormatError, Setpoint, StateSample, Warnings
 
 __all__ = ["UlogReader"]
@@ -46,7 +45,7 @@ _TOPICS = (
     "trajectory_setpoint",
     "vehicle_local_position_setpoint",
 )
-_A, _D, _L, _C, _S, _O, _R = (ord(c) for c in "ADLCSOR")
+_A, _D, _L, _C, _F, _I, _O = (ord(c) for c in "ADLCFIO")
 _KNOWN_TYPES = {ord(c) for c in "FDIMPQARSOLCB"}
 
 
@@ -82,35 +81,54 @@ class UlogReader:
         return self._done
 
     def _definitions(self) -> tuple[dict[str, Any], int]:
-        out = io.StringIO()
-        try:
-            with contextlib.redirect_stdout(out):
-                u = ULog(str(self.path), parse_header_only=True)
-        except Exception as exc:  # pyulog raises ULogException, struct.error, ...
-            raise LogFormatError(
-                f"{self.path}: ULog header/definitions unreadable: {exc}"
-            ) from None
-        for line in out.getvalue().splitlines():
-            if line.strip():
-                self.warnings.add("ulog-pyulog:" + line[:40], f"pyulog: {line.strip()}")
-        self.info = {
-            k: v for k, v in u.msg_info_dict.items() if k in ("sys_name", "ver_sw", "sys_mcu")
-        }
-        formats = u.message_formats
-        # where the definitions end: the first 'A', 'L' or 'C' message after the header
+        """The message formats ('F') of the definitions section, and where the data starts.
+
+        The header and section are walked here (pyulog's own definitions parser can loop
+        forever on some corruptions and leaves its file open when it raises); each format is
+        parsed by pyulog's ``ULog.MessageFormat``.
+        """
+        formats: dict[str, Any] = {}
         with open(self.path, "rb") as f:
-            f.seek(16)
+            head = f.read(16)
+            if len(head) < 16 or not head.startswith(ULOG_MAGIC):
+                raise LogFormatError(
+                    f"{self.path}: ULog header unreadable ({len(head)} bytes; first bytes "
+                    f"{first_bytes_text(head)})"
+                )
             off = 16
             while True:
                 h = f.read(3)
                 if len(h) < 3:
                     break
                 size, typ = _HDR.unpack(h)
-                if typ in (_A, _L, _C):
+                if typ in (_A, _L, _C) or typ not in _KNOWN_TYPES:
+                    break  # the data section starts (or corruption: the data loop resyncs)
+                data = f.read(size)
+                if len(data) < size:
                     break
-                f.seek(size, 1)
+                if typ == _F:
+                    try:
+                        fmt = ULog.MessageFormat(data, None)
+                    except Exception:  # garbage in a format message
+                        self.warnings.add("ulog-bad-format", "unreadable format definitions")
+                    else:
+                        formats[fmt.name] = fmt
+                elif typ == _I:
+                    self._info(data)
                 off += 3 + size
+        if not formats:
+            self.warnings.add("ulog-no-formats", "the ULog has no message formats")
         return formats, off
+
+    def _info(self, data: bytes) -> None:
+        # 'I': uint8 key length, "type name" key, value (ULog file format, "Information Message")
+        try:
+            klen = data[0]
+            typ, _, key = data[1 : 1 + klen].decode("ascii").partition(" ")
+            if key in ("sys_name", "ver_sw") and typ.startswith("char["):
+                self.info[key] = data[1 + klen :].decode("ascii", "replace")
+        except (IndexError, UnicodeDecodeError):
+            pass
 
     def events(self) -> Iterator[StateSample | Setpoint]:
         formats, data_off = self._definitions()
