@@ -27,8 +27,8 @@ from numpy.typing import NDArray
 from pyulog import ULog
 
 from mavtraj.link.base import LandedState
-from mavtraj.replay.modes import is_guided, px4_nav_state_name, quat_to_euler
 from mavtraj.replay.detect import ULOG_MAGIC, first_bytes_text
+from mavtraj.replay.modes import is_guided, px4_nav_state_name, quat_to_euler
 from mavtraj.replay.types import LogFormatError, Setpoint, StateSample, Warnings
 
 __all__ = ["UlogReader"]
