@@ -157,7 +157,11 @@ def _run_fleet(args: argparse.Namespace, opts: Any, files: list[Path], show: boo
 
     try:
         rows = replay_fleet(
-            files, opts, workers=args.workers or 1, dask_address=args.dask, progress=progress
+            files,
+            opts,
+            workers=1 if args.workers is None else args.workers,
+            dask_address=args.dask,
+            progress=progress,
         )
     finally:
         if bar is not None:

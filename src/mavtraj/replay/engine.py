@@ -340,6 +340,8 @@ class _Replay:
 
     # -------------------------------------------------------------- segment end
     def _close(self, seg: _Segment, t_next: float | None) -> None:
+        if not seg.analyse and not self.opts.list_only:
+            return  # --segment MODE: other modes are counted in segments_total only
         out = seg.json()
         if seg.analyse:
             if seg.watch is not None and t_next is not None:

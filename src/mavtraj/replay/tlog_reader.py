@@ -14,9 +14,9 @@ pymavlink (``MAVLink.decode``, which checks the CRC). A header-only pre-scan pic
   POSITION_TARGET_GLOBAL_INT.
 
 Times: ``t_s`` is the autopilot's boot clock: a position sample's own ``time_boot_ms``; other
-messages get their tlog stamp (the recording host's clock) plus the latest (boot - host) offset
-seen on an autopilot-stamped message, so a tlog and the DataFlash log of the same session share
-one clock, and a simulator running faster than real time keeps its own time. Logs whose
+messages get their tlog stamp (the recording host's clock) mapped onto the boot clock
+(:class:`_BootClock`), so a tlog and the DataFlash log of the same session share one clock,
+and a simulator running faster than real time keeps its own time. Logs whose
 autopilot stamps are all zero fall back to the host clock (seconds since the first frame).
 """
 
@@ -259,8 +259,7 @@ class TlogReader:
             wanted_from_ap.add(_ID_GPOS)
         last_local: tuple[float, tuple[float, float, float]] | None = None
         t0_us: int | None = None
-        offset: float | None = None  # autopilot boot time - host time [s]
-        offset_host = 0.0
+        clock = _BootClock()
         mode = "UNKNOWN"
         guided = False
         armed: bool | None = None
@@ -283,25 +282,22 @@ class TlogReader:
             if t0_us is None:
                 t0_us = stamp_us
             host = (stamp_us - t0_us) * 1e-6
-            if from_ap and msgid in (_ID_LPOS, _ID_GPOS, _ID_ATT) and msg.time_boot_ms > 0:
-                # the lower envelope of the receive delay: (boot - host) is largest when the
-                # delay is smallest; it may fall by 0.05 s per s (an autopilot clock running
-                # slower than the host's, e.g. PX4 lockstep SITL at 0.98)
-                new = msg.time_boot_ms * 1e-3 - host
-                if offset is None or new > offset - _OFFSET_DECAY * (host - offset_host):
-                    offset = new
-                else:
-                    offset -= _OFFSET_DECAY * (host - offset_host)
-                offset_host = host
-            if offset is None and from_ap and msgid in (_ID_LPOS, _ID_GPOS, _ID_ATT):
-                if self.time_base != "recording host clock, s since the first frame":
+            if from_ap and msgid in (_ID_LPOS, _ID_GPOS, _ID_ATT):
+                if msg.time_boot_ms > 0:
+                    clock.observe(msg.time_boot_ms * 1e-3, host)
+                elif not clock.seen:
                     self.warnings.add(
                         "tlog-host-clock",
                         "the autopilot's time_boot_ms is 0: times are the recording host's",
                     )
                     self.time_base = "recording host clock, s since the first frame"
-                offset = 0.0
-            t = host + (offset or 0.0)
+            t = clock(host)
+            if clock.resets and "tlog-reboot" not in self.warnings._items:
+                self.warnings.add(
+                    "tlog-reboot",
+                    f"the autopilot's clock went back at {host:.1f} s into the log (a reboot?): "
+                    "samples before it that are later on the new clock are out of order",
+                )
             if msgid == _ID_HEARTBEAT:
                 hb_t = host
                 mode = mavlink_mode_name(msg.autopilot, msg.type, msg.base_mode, msg.custom_mode)
@@ -312,6 +308,8 @@ class TlogReader:
             elif msgid == _ID_ESS:
                 landed = _LANDED.get(msg.landed_state, LandedState.UNDEFINED.value)
             elif msgid == _ID_LPOS:
+                if msg.time_boot_ms > 0:
+                    t = msg.time_boot_ms * 1e-3  # the sample's own stamp, no receive jitter
                 last_local = (t, (msg.x, msg.y, msg.z))
                 yield StateSample(
                     t,
@@ -345,6 +343,8 @@ class TlogReader:
                 if origin is None:
                     origin = here
                 ned = geodetic_to_ned(here, origin)
+                if msg.time_boot_ms > 0:
+                    t = msg.time_boot_ms * 1e-3
                 yield StateSample(
                     t,
                     (float(ned[0]), float(ned[1]), float(ned[2])),
@@ -374,10 +374,14 @@ class TlogReader:
             elif msgid == _ID_PT_LOCAL:
                 if msg.coordinate_frame not in _FRAME_LOCAL_NED:
                     continue
+                if msg.time_boot_ms > 0:
+                    t = msg.time_boot_ms * 1e-3  # the autopilot's own stamp
                 yield _local_setpoint(t, msg, "POSITION_TARGET_LOCAL_NED")
             elif msgid == _ID_PT_GLOBAL:
                 if origin is None:
                     continue
+                if msg.time_boot_ms > 0:
+                    t = msg.time_boot_ms * 1e-3  # the autopilot's own stamp
                 tgt = self._geodetic(msg.lat_int, msg.lon_int, msg.alt)
                 if tgt is None:
                     continue
@@ -407,6 +411,50 @@ class TlogReader:
             )
             return None
         return Geodetic(lat, lon, alt_m)
+
+
+class _BootClock:
+    """Host time [s] -> autopilot boot time [s], from the autopilot-stamped messages.
+
+    boot = rate * host + u: the rate is the long-run slope (a simulator may run faster or slower
+    than the host); u follows the lower envelope of the receive delay ((boot - rate * host) is
+    largest when the delay is smallest), falling by at most 0.05 s per s, and restarts when the
+    rate estimate moves by more than 0.5 %.
+    """
+
+    def __init__(self) -> None:
+        self.seen = False
+        self.first = (0.0, 0.0)
+        self.rate = 1.0
+        self.u = 0.0
+        self.last_host = 0.0
+        self.last_boot = 0.0
+        self.resets = 0
+
+    def observe(self, boot: float, host: float) -> None:
+        if self.seen and boot < self.last_boot - 5.0:  # the autopilot rebooted: start again
+            self.seen = False
+            self.resets += 1
+        self.last_boot = boot
+        if not self.seen:
+            self.seen = True
+            self.first = (boot, host)
+            self.u = boot - host
+            self.last_host = host
+            return
+        db, dh = boot - self.first[0], host - self.first[1]
+        restart = False
+        if dh > 1.0 and db > 0:
+            rate = db / dh
+            restart = abs(rate - self.rate) > 0.005 * self.rate
+            self.rate = rate
+        u_new = boot - self.rate * host
+        decayed = self.u - _OFFSET_DECAY * (host - self.last_host)
+        self.u = u_new if restart else max(u_new, decayed)
+        self.last_host = host
+
+    def __call__(self, host: float) -> float:
+        return self.rate * host + self.u if self.seen else host
 
 
 def _hdg(cdeg: int) -> float | None:
