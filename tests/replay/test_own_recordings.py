@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 
 from mavtraj.cli import main
-from mavtraj.replay import ReplayOptions, replay_file
 from mavtraj.config import load_vehicle
+from mavtraj.replay import ReplayOptions, replay_file
 from sitl_mocks import ArduPilotMock, MockOptions, Px4Mock
 
 KD = 0.5  # kg/s, on the Case-1 mass 1.388 kg
