@@ -179,3 +179,15 @@ def test_detect_by_content_not_name(tmp_path: Path) -> None:
     c = tmp_path / "x.dat"
     c.write_text("# comment\nt_s,n_m,e_m,d_m,vn_m_s,ve_m_s,vd_m_s\n")
     assert detect_format(c) == "csv"
+
+
+def test_vectorised_euler_matches_the_scalar_one() -> None:
+    from mavtraj.replay.modes import quat_to_euler
+    from mavtraj.replay.ulog_reader import _euler
+
+    rng = np.random.default_rng(1)
+    q = rng.normal(size=(200, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    got = _euler(q)
+    for k in range(len(q)):
+        assert got[k] == pytest.approx(quat_to_euler(*q[k]), abs=1e-12)

@@ -59,7 +59,7 @@ class ReplayOptions:
     window_s: tuple[float, float] | None = None  # only samples in [start, end] (log clock)
     list_only: bool = False  # segments without analyses
     limits: WatchdogLimits = field(default_factory=WatchdogLimits)
-    plot_points: int = 20000
+    plot_points: int = 5000
 
     def vehicle_profile(self) -> VehicleProfile:
         return self.profile if self.profile is not None else load_vehicle(DEFAULT_PROFILE)
@@ -548,8 +548,9 @@ def replay_file(
                 "unknown, so drag is not identifiable"
             )
     result["replay_time_s"] = time.perf_counter() - t_start
-    result["_plot"] = {"rows": rp.plot.rows, "markers": rp.markers}
     clean: dict[str, Any] = sanitize(result)
+    # for --plot only (NaN = no setpoint); never in the JSON (output.to_json drops "_" keys)
+    clean["_plot"] = {"rows": rp.plot.rows, "markers": rp.markers}
     return clean
 
 

@@ -28,7 +28,7 @@ from pyulog import ULog
 
 from mavtraj.link.base import LandedState
 from mavtraj.replay.detect import ULOG_MAGIC, first_bytes_text
-from mavtraj.replay.modes import is_guided, px4_nav_state_name, quat_to_euler
+from mavtraj.replay.modes import is_guided, px4_nav_state_name
 from mavtraj.replay.types import LogFormatError, Setpoint, StateSample, Warnings
 
 __all__ = ["UlogReader"]
@@ -135,6 +135,7 @@ class UlogReader:
         subs: dict[int, Any] = {}  # msg_id -> pyulog _MessageAddLogged
         names: dict[int, str] = {}
         ignored: set[int] = set()
+        want: dict[int, tuple[bytearray, int]] = {}  # msg_id -> (its topic's buffer, size)
         bufs: dict[str, bytearray] = {t: bytearray() for t in _TOPICS}
         carry: dict[str, Any] = {
             "status_t": -1.0,
@@ -156,8 +157,22 @@ class UlogReader:
                 n = len(buf)
                 off = 0
                 while off + 3 <= n:
-                    size, typ = _HDR.unpack_from(buf, off)
+                    size = buf[off] | buf[off + 1] << 8
+                    typ = buf[off + 2]
                     end = off + 3 + size
+                    if typ == _D and size >= 2 and end <= n:  # the hot path
+                        mid = buf[off + 3] | buf[off + 4] << 8
+                        w = want.get(mid)
+                        if w is not None:
+                            if size - 2 >= w[1]:
+                                tgt = w[0]
+                                tgt += buf[off + 5 : off + 5 + w[1]]
+                            else:
+                                corrupt += 1
+                        elif mid not in ignored:
+                            corrupt += 1
+                        off = end
+                        continue
                     if typ not in _KNOWN_TYPES or size == 0:
                         corrupt += 1
                         # resynchronise: the next sync marker, or one byte on
@@ -167,17 +182,7 @@ class UlogReader:
                     if end > n:
                         break
                     if typ == _D:
-                        (mid,) = struct.unpack_from("<H", buf, off + 3)
-                        name = names.get(mid)
-                        if name is not None:
-                            sub = subs[mid]
-                            item = sub.dtype.itemsize
-                            if size - 2 >= item:
-                                bufs[name] += buf[off + 5 : off + 5 + item]
-                            else:
-                                corrupt += 1
-                        elif mid not in ignored:
-                            corrupt += 1
+                        pass  # a data message shorter than its id: skipped
                     elif typ == _A:
                         try:
                             sub = ULog._MessageAddLogged(buf[off + 3 : end], None, formats)
@@ -187,6 +192,7 @@ class UlogReader:
                             if sub.message_name in _TOPICS and sub.multi_id == 0:
                                 subs[sub.msg_id] = sub
                                 names[sub.msg_id] = sub.message_name
+                                want[sub.msg_id] = (bufs[sub.message_name], sub.dtype.itemsize)
                             else:
                                 ignored.add(sub.msg_id)
                     elif typ == _O:
@@ -248,6 +254,7 @@ class UlogReader:
         att = arr.get("vehicle_attitude")
         att_t = att["timestamp"].astype(np.float64) * 1e-6 if att is not None else np.empty(0)
         att_q = _vec4(att) if att is not None else None
+        eul = _euler(att_q) if att_q is not None else None
 
         events: list[tuple[float, int, StateSample | Setpoint]] = []
         lp = arr.get("vehicle_local_position")
@@ -287,11 +294,11 @@ class UlogReader:
                     )
                 roll = pitch = None
                 yaw = None if hdg is None or not math.isfinite(hdg[k]) else float(hdg[k])
-                if iat[k] >= 0 and att_q is not None:
-                    carry["q"] = att_q[iat[k]]
+                if iat[k] >= 0 and eul is not None:
+                    carry["q"] = eul[iat[k]]
                 q = carry["q"]
                 if q is not None:
-                    roll, pitch, yq = quat_to_euler(*q)
+                    roll, pitch, yq = float(q[0]), float(q[1]), float(q[2])
                     if yaw is None:
                         yaw = yq
                 mode = px4_nav_state_name(carry["nav"]) if carry["nav"] >= 0 else "UNKNOWN"
@@ -323,8 +330,8 @@ class UlogReader:
             carry["landed"] = (
                 LandedState.ON_GROUND.value if ld[-1]["landed"] else LandedState.IN_AIR.value
             )
-        if att_q is not None and len(att_q):
-            carry["q"] = att_q[-1]
+        if eul is not None and len(eul):
+            carry["q"] = eul[-1]
         src = self.setpoint_source
         sp = arr.get(src) if src else None
         if sp is not None:
@@ -355,6 +362,16 @@ def _vec4(a: NDArray[Any]) -> NDArray[np.float64] | None:
     if any(c is None for c in cols):
         return None
     return np.stack(cols, axis=-1)  # type: ignore[arg-type]
+
+
+def _euler(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Roll, pitch, yaw [rad] (ZYX) of body-FRD-to-NED quaternions (w, x, y, z), shape (N, 3);
+    the vectorised :func:`mavtraj.replay.modes.quat_to_euler`."""
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return np.stack([roll, pitch, yaw], axis=-1)
 
 
 def _opt3(a: NDArray[np.float64] | None, k: int) -> tuple[float, float, float] | None:
