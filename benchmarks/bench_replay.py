@@ -94,10 +94,11 @@ def speed(reps: int) -> list[dict[str, object]]:
             {
                 "log": label,
                 "bytes": p.stat().st_size,
-                "duration_s": res["duration_s"],
+                "duration_s": res["recording_span_s"],
                 "state_samples": res["state_samples"],
                 "wall_s": wall,
-                "x_real_time": res["duration_s"] / wall,
+                "x_real_time": res["recording_span_s"] / wall,
+                "x_state_span": res["duration_s"] / wall,
                 "target": ">= 200x" if target else "-",
             }
         )
@@ -223,13 +224,15 @@ def main() -> None:
         f"Python {sys.version.split()[0]}, {os.cpu_count()} CPUs visible, "
         f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}",
         "",
-        "| log | size | duration | state samples | wall (median) | x real time | target |",
+        "| log | size | recording | state samples | wall (median) | x real time "
+        "(recording / state span) | target |",
         "|---|---:|---:|---:|---:|---:|---|",
     ]
     for r in sp:
         lines.append(
             f"| {r['log']} | {r['bytes'] / 1e6:.1f} MB | {r['duration_s']:.1f} s | "
-            f"{r['state_samples']} | {r['wall_s'] * 1e3:.0f} ms | {r['x_real_time']:.0f}x | "
+            f"{r['state_samples']} | {r['wall_s'] * 1e3:.0f} ms | {r['x_real_time']:.0f}x / "
+            f"{r['x_state_span']:.0f}x | "
             f"{r['target']} |"
         )
     lines += [

@@ -529,6 +529,8 @@ def replay_file(
         "time_base": reader.time_base,
         "frame": "local NED (x north, y east, z down) [m, m/s]",
         "duration_s": duration,
+        # the whole recording, where the reader knows it (tlog: first to last frame)
+        "recording_span_s": getattr(reader, "span_s", None) or duration,
         "start_s": rp.first_t,
         "state_samples": rp.states,
         "setpoint_samples": rp.setpoints,

@@ -113,6 +113,7 @@ class TlogReader:
         self.setpoint_source: str | None = None
         self.frames = 0
         self.skipped_bytes = 0
+        self.span_s: float | None = None  # first to last frame, on the host clock [s]
 
     @property
     def bytes_done(self) -> int:
@@ -267,7 +268,12 @@ class TlogReader:
         hb_t: float | None = None
         roll = pitch = yaw = None
         origin: Geodetic | None = None
+        first_us = last_us = None
         for buf, off, n in self._records(count_skips=True):
+            (last_us,) = struct.unpack_from(">Q", buf, off)
+            if first_us is None:
+                first_us = last_us
+            self.span_s = (last_us - first_us) * 1e-6
             msgid, sysid, compid = _header(buf, off)
             from_ap = sysid == ap_sys and compid == ap_comp
             if not (
