@@ -3,13 +3,16 @@ ArduPilot mock over real loopback sockets, with a profile of known drag.
 
 Drag identification must recover the mock's kd within 5 % (the mock's attitude is its thrust
 direction, so the thrust-free projection is exact up to the 0.1 s velocity differences).
-This is not yet the "closing the loop" comparison of every live watchdog decision (not in
-this change); it checks the replayed guided segment against the live summary.
+The replayed guided segment must reach the live flight's decisions: completed without a
+replan for a nominal flight (ended by mavtraj's own commanded hand-over), abort with
+pilot_takeover when a pilot switches mode mid-flight. (A tick-by-tick comparison with the live
+watchdog's every decision is not done: the live flight does not log its ticks.)
 """
 
 from __future__ import annotations
 
 import json
+import threading
 from pathlib import Path
 
 import pytest
@@ -66,6 +69,8 @@ def test_own_recording_replays(
     assert g["watchdog"]["replans"] == live["replans"] == 0
     assert g["watchdog"]["outcome"] == "completed"
     assert g["watchdog"]["reference"] == "recorded setpoints"
+    if autopilot == "px4":  # mavtraj hands over to Hold: a commanded change, not a takeover
+        assert g["watchdog"]["handover"]["to_mode"] == "AUTO.LOITER"
     trk = g["tracking"]["position_error_m"]
     assert trk["samples"] > 100
     assert trk["p95"] <= live["max_tracking_error_m"] + 0.3
@@ -75,3 +80,33 @@ def test_own_recording_replays(
     assert abs(d["kd_kg_s"] - KD) <= 0.05 * KD, d
     lo, hi = d["ci95_per_s"]
     assert lo < hi
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_pilot_takeover_replays_to_the_live_decision(autopilot: str, tmp_path: Path) -> None:
+    """A pilot takes over mid-flight: live, the watchdog ends the flight (pilot_takeover); the
+    replay of the recording reaches the same decision at the mode change, and tells it apart
+    from mavtraj's own commanded hand-over (the recorded DO_SET_MODE)."""
+    from tests.integration.test_fly_support import ardupilot_link, px4_link, run
+
+    tlog = tmp_path / "takeover.tlog"
+    opts = MockOptions(speedup=2.0, start_airborne=True, start_position_ned_m=(0.0, 0.0, -5.0))
+    mock_cls = Px4Mock if autopilot == "px4" else ArduPilotMock
+    with mock_cls(options=opts) as mock:
+        t = threading.Timer(2.5, mock.inject, args=("pilot_takeover",))
+        t.daemon = True
+        t.start()
+        link = (px4_link if autopilot == "px4" else ardupilot_link)(mock, record_path=str(tlog))
+        r = run(link, goal_position_m=(10.0, 0.0, -5.0), duration_s=12.0)
+        t.join()
+    assert r.summary["status"] == "pilot_takeover"
+
+    res = replay_file(tlog)
+    guided_name = "OFFBOARD" if autopilot == "px4" else "GUIDED"
+    g = max((s for s in res["segments"] if s["mode"] == guided_name), key=lambda s: s["duration_s"])
+    wd = g["watchdog"]
+    assert wd["outcome"] == "abort"
+    assert wd["stopped"]["reason"] == "pilot_takeover"
+    assert wd["stopped"]["to_mode"] == ("POSCTL" if autopilot == "px4" else "LOITER")
+    assert wd["handover"] is None
+    assert wd["replans"] == r.summary["replans"]

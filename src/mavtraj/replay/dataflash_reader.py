@@ -214,6 +214,7 @@ class DataflashReader:
             self.warnings.add("df-no-mode", "no MODE messages: the flight mode is unknown")
         wanted = set(_OTHER) | {self.position_source}
         mode = "UNKNOWN"
+        commanded: bool | None = None
         armed: bool | None = None
         landed: str | None = None
         att: tuple[float, float, float] | None = None
@@ -261,11 +262,28 @@ class DataflashReader:
                 if yaw is None and "Yaw" in m:
                     yaw = math.radians(m["Yaw"])
                 yield StateSample(
-                    t, p, v, yaw, roll, pitch, mode, is_guided(mode), armed, landed, None, t
+                    t,
+                    p,
+                    v,
+                    yaw,
+                    roll,
+                    pitch,
+                    mode,
+                    is_guided(mode),
+                    armed,
+                    landed,
+                    None,
+                    t,
+                    None,
+                    commanded,
                 )
             elif name == "ATT":
                 att = (math.radians(m["Roll"]), math.radians(m["Pitch"]), math.radians(m["Yaw"]))
             elif name == "MODE":
+                # ModeReason (ArduPilot libraries/AP_Vehicle/ModeReason.h): 2 = GCS_COMMAND,
+                # 0 = UNKNOWN; everything else (RC, failsafes, ...) is not a GCS command
+                rsn = m.get("Rsn")
+                commanded = None if rsn is None or rsn == 0 else rsn == 2
                 raw = m.get("Mode")
                 if isinstance(raw, str) and raw:
                     mode = raw.upper()

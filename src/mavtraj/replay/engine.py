@@ -95,6 +95,7 @@ class _Watch:
         self._last_key: tuple[str, str] | None = None
         self.engaged = False
         self.engaged_at: float | None = None
+        self.handover: dict[str, Any] | None = None
 
     def run_until(
         self,
@@ -144,8 +145,32 @@ class _Watch:
                 self.stopped = {"t_s": t, "action": key[0], "reason": key[1]}
                 return
 
+    def boundary(self, t: float, nxt: StateSample) -> None:
+        """The mode left GUIDED/OFFBOARD: live, the next watchdog tick sees the new mode.
+
+        A change the log shows as commanded (a GCS/companion DO_SET_MODE, ArduPilot's
+        ModeReason GCS_COMMAND) is a hand-over, not a takeover: the flight ended there.
+        """
+        if self.stopped is not None or not self.engaged:
+            return
+        if nxt.mode_commanded:
+            self.handover = {"t_s": t, "to_mode": nxt.mode}
+            return
+        d = replay_decide(WatchdogInput(t, nxt, None, self.replans, False), self.limits)
+        self.ticks += 1
+        key = (d.action.value, d.reason.value)
+        self.counts[f"{key[0]}:{key[1]}"] = self.counts.get(f"{key[0]}:{key[1]}", 0) + 1
+        if d.action is not Action.CONTINUE:
+            ev = {"t_s": t, "action": key[0], "reason": key[1], "deviation_m": None}
+            if nxt.mode_commanded is None:
+                ev["note"] = "the log does not say whether this mode change was commanded"
+            if len(self.events) < MAX_EVENTS:
+                self.events.append(ev)
+            self.stopped = {"t_s": t, "action": key[0], "reason": key[1], "to_mode": nxt.mode}
+
     def summary(self) -> dict[str, Any]:
         return {
+            "handover": self.handover,
             "reference": self.reference,
             "as_if_guided": self.as_if_guided,
             "ticks": self.ticks,
@@ -265,7 +290,7 @@ class _Replay:
         if seg is None or s.mode != seg.mode:
             if seg is not None:
                 # the watchdog runs on to the new sample's arrival with the old state
-                self._close(seg, s.t_s)
+                self._close(seg, s.t_s, s)
             analyse = not self.opts.list_only and (
                 self.opts.mode is None or s.mode.upper() == self.opts.mode.upper()
             )
@@ -339,13 +364,15 @@ class _Replay:
             self.drag.add(s.t_s, a, vm, body_z_ned(s.roll_rad, s.pitch_rad, yaw))
 
     # -------------------------------------------------------------- segment end
-    def _close(self, seg: _Segment, t_next: float | None) -> None:
+    def _close(self, seg: _Segment, t_next: float | None, nxt: StateSample | None = None) -> None:
         if not seg.analyse and not self.opts.list_only:
             return  # --segment MODE: other modes are counted in segments_total only
         out = seg.json()
         if seg.analyse:
             if seg.watch is not None and t_next is not None:
                 seg.watch.run_until(t_next, seg.last, self._expected_sp)
+                if nxt is not None and seg.guided and not nxt.guided:
+                    seg.watch.boundary(t_next, nxt)
             out["flown"] = {
                 "distance_m": seg.distance,
                 "max_speed_m_s": seg.max_speed,

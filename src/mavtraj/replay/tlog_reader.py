@@ -53,6 +53,14 @@ _ID_SET_PT = M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED
 _ID_PT_LOCAL = M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED
 _ID_PT_GLOBAL = M.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT
 _ID_ORIGIN = M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN
+_ID_CMD_LONG = M.MAVLINK_MSG_ID_COMMAND_LONG
+_ID_CMD_INT = M.MAVLINK_MSG_ID_COMMAND_INT
+_ID_SET_MODE = M.MAVLINK_MSG_ID_SET_MODE
+_MODE_CMDS = (_ID_CMD_LONG, _ID_CMD_INT, _ID_SET_MODE)
+COMMANDED_WINDOW_S = 3.0  # a mode change this soon after a mode command was commanded
+# commands that change the mode without naming it (MAV_CMD_NAV_LAND, _RETURN_TO_LAUNCH,
+# _TAKEOFF, MISSION_START)
+_MODE_CHANGING_CMDS = (21, 20, 22, 300)
 _LANDED = {
     M.MAV_LANDED_STATE_UNDEFINED: LandedState.UNDEFINED.value,
     M.MAV_LANDED_STATE_ON_GROUND: LandedState.ON_GROUND.value,
@@ -261,6 +269,8 @@ class TlogReader:
         last_local: tuple[float, tuple[float, float, float]] | None = None
         t0_us: int | None = None
         clock = _BootClock()
+        pending_cmd: tuple[float, tuple[str, object] | None] | None = None
+        commanded: bool | None = None
         mode = "UNKNOWN"
         guided = False
         armed: bool | None = None
@@ -279,6 +289,7 @@ class TlogReader:
             if not (
                 (from_ap and msgid in wanted_from_ap)
                 or (msgid == _ID_SET_PT and sp_src == "SET_POSITION_TARGET_LOCAL_NED")
+                or (msgid in _MODE_CMDS and not from_ap)
             ):
                 continue
             msg = self._decode(buf, off, n)
@@ -304,9 +315,29 @@ class TlogReader:
                     f"the autopilot's clock went back at {host:.1f} s into the log (a reboot?): "
                     "samples before it that are later on the new clock are out of order",
                 )
+            if msgid in _MODE_CMDS:
+                # a GCS or companion asked for a mode: the next mode change, if it is to the
+                # mode asked for and within 3 s, is commanded (consumed by that change)
+                if msg.target_system == ap_sys:
+                    if msgid == _ID_SET_MODE:
+                        pending_cmd = (host, ("custom", int(msg.custom_mode)))
+                    elif msg.command == M.MAV_CMD_DO_SET_MODE:
+                        pending_cmd = (host, ("set_mode", (msg.param2, msg.param3)))
+                    elif msg.command in _MODE_CHANGING_CMDS:
+                        pending_cmd = (host, None)
+                continue
             if msgid == _ID_HEARTBEAT:
                 hb_t = host
-                mode = mavlink_mode_name(msg.autopilot, msg.type, msg.base_mode, msg.custom_mode)
+                new_mode = mavlink_mode_name(
+                    msg.autopilot, msg.type, msg.base_mode, msg.custom_mode
+                )
+                if new_mode != mode and mode != "UNKNOWN":
+                    commanded = pending_cmd is not None and (
+                        host - pending_cmd[0] <= COMMANDED_WINDOW_S
+                        and _asked_for(pending_cmd[1], msg.autopilot, msg.custom_mode)
+                    )
+                    pending_cmd = None
+                mode = new_mode
                 guided = is_guided(mode)
                 armed = bool(msg.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
             elif msgid == _ID_ATT:
@@ -331,6 +362,7 @@ class TlogReader:
                     hb_t,
                     msg.time_boot_ms * 1e-3 if msg.time_boot_ms > 0 else None,
                     host,
+                    commanded,
                 )
             elif msgid == _ID_ORIGIN:
                 if origin is None:
@@ -365,6 +397,7 @@ class TlogReader:
                     hb_t,
                     msg.time_boot_ms * 1e-3 if msg.time_boot_ms > 0 else None,
                     host,
+                    commanded,
                 )
             elif msgid == _ID_SET_PT:
                 if msg.target_system != ap_sys:
@@ -461,6 +494,21 @@ class _BootClock:
 
     def __call__(self, host: float) -> float:
         return self.rate * host + self.u if self.seen else host
+
+
+def _asked_for(asked: tuple[str, object] | None, autopilot: int, custom_mode: int) -> bool:
+    """Is ``custom_mode`` the mode a command asked for (None: a command naming no mode)?"""
+    if asked is None:
+        return True
+    kind, val = asked
+    if kind == "custom":
+        return val == custom_mode
+    assert isinstance(val, tuple)
+    p2, p3 = float(val[0]), float(val[1])
+    if autopilot == M.MAV_AUTOPILOT_PX4:  # param2 = main mode, param3 = sub mode
+        main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+        return int(p2) == main and (int(p3) == 0 or int(p3) == sub)
+    return int(p2) == custom_mode
 
 
 def _hdg(cdeg: int) -> float | None:

@@ -49,6 +49,9 @@ class StateSample:
     heartbeat_t_s: float | None = None  # on the recording host's clock, like host_t_s
     autopilot_t_s: float | None = None  # the autopilot's own stamp, for derivatives (jitter-free)
     host_t_s: float | None = None  # tlogs: the recording host's stamp [s since the first frame]
+    # was the current mode entered on a GCS/companion command (True), by the pilot or a
+    # failsafe (False), or does the log not say (None)?
+    mode_commanded: bool | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -44,7 +44,12 @@ _TOPICS = (
     "vehicle_land_detected",
     "trajectory_setpoint",
     "vehicle_local_position_setpoint",
+    "vehicle_command",
 )
+# vehicle_command ids that change the mode (MAVLink MAV_CMD_*): DO_SET_MODE, NAV_LAND,
+# NAV_RETURN_TO_LAUNCH, NAV_TAKEOFF, MISSION_START, DO_REPOSITION
+_MODE_COMMANDS = (176, 21, 20, 22, 300, 192)
+COMMANDED_WINDOW_S = 3.0
 _A, _D, _L, _C, _F, _I, _O = (ord(c) for c in "ADLCFIO")
 _KNOWN_TYPES = {ord(c) for c in "FDIMPQARSOLCB"}
 
@@ -144,6 +149,8 @@ class UlogReader:
             "landed": None,
             "q": None,
             "last_t": -math.inf,
+            "cmd_t": None,  # the latest external mode command [s]
+            "commanded": None,
         }
         dropouts = 0
         corrupt = 0
@@ -256,6 +263,29 @@ class UlogReader:
         att_q = _vec4(att) if att is not None else None
         eul = _euler(att_q) if att_q is not None else None
 
+        # external mode-changing commands (a GCS or companion: vehicle_command.from_external)
+        vc = arr.get("vehicle_command")
+        cmd_t = np.empty(0)
+        if vc is not None and vc.dtype.names is not None and "from_external" in vc.dtype.names:
+            sel = np.isin(vc["command"], _MODE_COMMANDS) & (vc["from_external"] != 0)
+            cmd_t = vc["timestamp"][sel].astype(np.float64) * 1e-6
+
+        def apply_status(i: int) -> None:
+            assert st is not None
+            row = st[i]
+            nav = int(row["nav_state"])
+            if nav != carry["nav"] and carry["nav"] >= 0:
+                t_chg = float(st_t[i])
+                j = int(np.searchsorted(cmd_t, t_chg, side="right")) - 1
+                last = float(cmd_t[j]) if j >= 0 else carry["cmd_t"]
+                carry["commanded"] = (
+                    None
+                    if vc is None and carry["cmd_t"] is None
+                    else last is not None and t_chg - last <= COMMANDED_WINDOW_S
+                )
+            carry["nav"] = nav
+            carry["armed"] = int(row["arming_state"]) == 2
+
         events: list[tuple[float, int, StateSample | Setpoint]] = []
         lp = arr.get("vehicle_local_position")
         if lp is not None:
@@ -282,9 +312,7 @@ class UlogReader:
                     continue
                 if ist[k] >= 0:
                     assert st is not None
-                    row = st[ist[k]]
-                    carry["nav"] = int(row["nav_state"])
-                    carry["armed"] = int(row["arming_state"]) == 2
+                    apply_status(int(ist[k]))
                 if ild[k] >= 0:
                     assert ld is not None
                     carry["landed"] = (
@@ -319,13 +347,16 @@ class UlogReader:
                             carry["landed"],
                             None,
                             float(t[k]),
+                            None,
+                            carry["commanded"],
                         ),
                     )
                 )
         # the status after this chunk's last sample carries into the next chunk
         if st is not None and len(st):
-            carry["nav"] = int(st[-1]["nav_state"])
-            carry["armed"] = int(st[-1]["arming_state"]) == 2
+            apply_status(len(st) - 1)
+        if len(cmd_t):
+            carry["cmd_t"] = float(cmd_t[-1])
         if ld is not None and len(ld):
             carry["landed"] = (
                 LandedState.ON_GROUND.value if ld[-1]["landed"] else LandedState.IN_AIR.value
