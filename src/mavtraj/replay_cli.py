@@ -111,6 +111,11 @@ def run(args: argparse.Namespace) -> int:
     )
     show = not args.no_progress and sys.stderr.isatty()
     if fleet:
+        for flag, value in (("--plot", args.plot), ("--write-profile", args.write_profile)):
+            if value:
+                raise InvalidInputError(
+                    f"{flag} applies to one log, not to a fleet run over {spec!r}"
+                )
         return _run_fleet(args, opts, expand_inputs(spec), show)
     return _run_one(args, opts, Path(spec), show)
 

@@ -110,3 +110,11 @@ def test_bad_worker_count_is_a_clear_error(
     rc = main(["replay", str(archive), "--workers", "0", "--no-progress"])
     assert rc == 2
     assert "--workers must be >= 1, got 0" in capsys.readouterr().err
+
+
+def test_one_log_flags_are_refused_for_a_fleet(
+    archive: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rc = main(["replay", str(archive), "--plot", "x.png", "--no-progress"])
+    assert rc == 2
+    assert "--plot applies to one log" in capsys.readouterr().err
