@@ -31,7 +31,7 @@ class DataflashWriter:
         assert len(values) == len(cols), (name, values)
         packed = []
         for c, v in zip(form, values, strict=True):
-            s, mul, _ = FORMAT_TO_STRUCT[c]
+            _, mul, _ = FORMAT_TO_STRUCT[c]
             if isinstance(v, str):
                 packed.append(v.encode())
             elif mul is not None:
