@@ -41,7 +41,9 @@ DEFAULT_PROFILE = (
 SETPOINT_TIMEOUT_S = 1.0  # a setpoint older than this is not a reference any more
 GAP_WARN_S = 2.0  # telemetry gaps longer than this are reported
 DERIV_MIN_DT_S = 0.1  # velocity differences over at least this long (noise)
-DERIV_MAX_DT_S = 1.0  # ... and at most this long (gaps)
+DERIV_MAX_DT_S = 1.0  # ... and at most this long for the drag fit
+EFFORT_MAX_DT_S = 5.0  # ... and for the flown effort (the mean acceleration over a short gap)
+MIN_EFFORT_COVERAGE = 0.9  # the flown effort is reported where it covers this much
 MIN_WHATIF_S = 1.0
 MAX_EVENTS = 50
 _READERS: dict[str, Callable[[Path], LogReader]] = {
@@ -347,7 +349,7 @@ class _Replay:
         if dt < DERIV_MIN_DT_S:
             return
         self.anchor = s
-        if dt > DERIV_MAX_DT_S:
+        if dt > EFFORT_MAX_DT_S:
             return
         v0, v1 = a0.velocity_ned_m_s, s.velocity_ned_m_s
         a = ((v1[0] - v0[0]) / dt, (v1[1] - v0[1]) / dt, (v1[2] - v0[2]) / dt)
@@ -359,7 +361,7 @@ class _Replay:
         seg.effort += (0.5 * (tx * tx + ty * ty + tz * tz) + self.ci) * dt
         seg.effort_time += dt
         airborne = s.armed is not False and s.landed != "on_ground" and a0.landed != "on_ground"
-        if airborne and s.roll_rad is not None and s.pitch_rad is not None:
+        if dt <= DERIV_MAX_DT_S and airborne and s.roll_rad is not None and s.pitch_rad is not None:
             yaw = s.yaw_rad if s.yaw_rad is not None else 0.0
             self.drag.add(s.t_s, a, vm, body_z_ned(s.roll_rad, s.pitch_rad, yaw))
 
@@ -431,8 +433,12 @@ class _Replay:
         except (InvalidInputError, ValueError, ArithmeticError) as exc:
             res["reason"] = f"the solver refused the segment: {exc}"
             return None
-        flown = seg.effort + self.ci * max(0.0, dur - seg.effort_time) if seg.effort_time else None
+        coverage = seg.effort_time / dur
+        # the effort integral covers the intervals with velocity differences (0.1-5 s); where
+        # that is most of the segment it is scaled to the whole, else it is not claimed
+        flown = seg.effort * dur / seg.effort_time if coverage >= MIN_EFFORT_COVERAGE else None
         res.update(
+            effort_coverage=coverage,
             available=True,
             vehicle=self.prof.name,
             start={"position_ned_m": _v(a.position_m), "velocity_ned_m_s": _v(a.velocity_m_s)},
@@ -444,6 +450,9 @@ class _Replay:
             optimum_duration_s=_f(free.duration_s) if free.ok else None,
             optimum_effort=_f(free.cost) if free.ok else None,
             same_duration_effort=_f(fixed.cost) if fixed.ok else None,
+            excess_effort_same_duration=(
+                _f(flown - fixed.cost) if flown is not None and fixed.ok else None
+            ),
             effort_ratio_flown_to_same_duration=(
                 _f(flown / fixed.cost)
                 if flown is not None and fixed.ok and fixed.cost > 0
