@@ -55,3 +55,44 @@ def write_tlog(path: Path, frames: Sequence[tuple[float, bytes]]) -> Path:
         for t, raw in frames:
             f.write(struct.pack(">Q", int(t * 1e6)) + raw)
     return path
+
+
+_ULOG_TYPES = {
+    "uint64_t": "Q",
+    "float": "f",
+    "uint8_t": "B",
+    "bool": "?",
+    "int32_t": "i",
+    "uint16_t": "H",
+}
+
+
+class UlogWriter:
+    """A minimal PX4 ULog: header, formats, subscriptions and data messages."""
+
+    def __init__(self, start_us: int = 0) -> None:
+        self.out = bytearray(b"ULog\x01\x12\x35\x01" + struct.pack("<Q", start_us))
+        self.topics: dict[str, tuple[int, str, list[str]]] = {}
+        self.defs_done = False
+
+    def _msg(self, typ: str, payload: bytes) -> None:
+        self.out += struct.pack("<HB", len(payload), ord(typ)) + payload
+
+    def topic(self, name: str, fields: Sequence[tuple[str, str]]) -> None:
+        assert not self.defs_done, "formats come before the data section"
+        fmt = name + ":" + "".join(f"{t} {n};" for t, n in fields)
+        self._msg("F", fmt.encode())
+        packing = "<" + "".join(_ULOG_TYPES[t] for t, _ in fields)
+        self.topics[name] = (len(self.topics), packing, [n for _, n in fields])
+
+    def data(self, name: str, *values: object) -> None:
+        if not self.defs_done:
+            self.defs_done = True
+            for tname, (mid, _, _) in self.topics.items():
+                self._msg("A", struct.pack("<BH", 0, mid) + tname.encode())
+        mid, packing, _ = self.topics[name]
+        self._msg("D", struct.pack("<H", mid) + struct.pack(packing, *values))
+
+    def save(self, path: Path) -> Path:
+        path.write_bytes(bytes(self.out))
+        return path

@@ -132,3 +132,35 @@ def test_tlog_global_position_only_mavlink1_and_gcs_first(tmp_path: Path) -> Non
     assert end["velocity_ned_m_s"] == pytest.approx([1.5, -2.5, 0.0])
     assert res["start_s"] == pytest.approx(10.0)  # the autopilot's time_boot_ms
     assert math.isclose(res["duration_s"], 0.2 * 59, rel_tol=1e-9)
+
+
+def test_ulog_older_px4_field_names(tmp_path: Path) -> None:
+    """PX4 before v1.10: vehicle_local_position.yaw (no heading), no trajectory_setpoint (the
+    setpoints in vehicle_local_position_setpoint with acc_x/acc_y/acc_z)."""
+    from tests.replay._builders import UlogWriter
+
+    u = UlogWriter()
+    u.topic("vehicle_status", [("uint64_t", "timestamp"), ("uint8_t", "nav_state"),
+                               ("uint8_t", "arming_state")])  # fmt: skip
+    u.topic("vehicle_local_position", [("uint64_t", "timestamp"), ("bool", "xy_valid"),
+            ("bool", "z_valid"), ("float", "x"), ("float", "y"), ("float", "z"),
+            ("float", "vx"), ("float", "vy"), ("float", "vz"), ("float", "yaw")])  # fmt: skip
+    u.topic("vehicle_local_position_setpoint", [("uint64_t", "timestamp"), ("float", "x"),
+            ("float", "y"), ("float", "z"), ("float", "vx"), ("float", "vy"), ("float", "vz"),
+            ("float", "acc_x"), ("float", "acc_y"), ("float", "acc_z")])  # fmt: skip
+    u.data("vehicle_status", 1_000_000, 4, 2)  # AUTO.LOITER, armed
+    for k in range(100):
+        t = 1_000_000 + k * 20_000
+        if k == 50:
+            u.data("vehicle_status", t, 14, 2)  # OFFBOARD
+        u.data("vehicle_local_position", t, True, True, 0.02 * k, 0, -3, 1.0, 0, 0, 0.5)
+        u.data("vehicle_local_position_setpoint", t, 0.02 * k + 0.3, 0, -3, 1, 0, 0, 0, 0, 0)
+    res = replay_file(u.save(tmp_path / "old_px4.ulg"))
+    assert res["format"] == "ulog"
+    assert _modes(res) == ["AUTO.LOITER", "OFFBOARD"]
+    assert res["setpoint_source"] == "vehicle_local_position_setpoint"
+    off = res["segments"][1]
+    assert off["start_s"] == pytest.approx(2.0)
+    assert off["tracking"]["position_error_m"]["p50"] == pytest.approx(0.3, rel=0.011)
+    assert off["tracking"]["velocity_error_m_s"]["max"] == pytest.approx(0.0, abs=1e-6)
+    assert off["watchdog"]["outcome"] == "completed"

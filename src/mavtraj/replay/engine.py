@@ -25,7 +25,7 @@ from mavtraj.replay.csv_reader import CsvReader
 from mavtraj.replay.dataflash_reader import DataflashReader
 from mavtraj.replay.detect import detect_format
 from mavtraj.replay.tlog_reader import TlogReader
-from mavtraj.replay.types import LogFormatError, LogReader, Setpoint, StateSample
+from mavtraj.replay.types import LogReader, Setpoint, StateSample
 from mavtraj.replay.ulog_reader import UlogReader
 from mavtraj.replay.watchdog_adapter import WatchdogInput, replay_decide
 from mavtraj.solver import BoundaryState, Solution, Trajectory, solve
@@ -546,12 +546,14 @@ def replay_file(
             k += 1
             if progress is not None and k % 4096 == 0:
                 progress(reader.bytes_done, reader.bytes_total)
-    except LogFormatError:
-        raise
-    except (OSError, ValueError, KeyError, IndexError, struct_error()) as exc:
-        # a reader gave up part-way: keep what was read, say where it stopped
+    except MavtrajError:
+        raise  # the file is not a log (e.g. a CSV without its columns): a clear error
+    except Exception as exc:  # untrusted bytes: a reader giving up part-way keeps what it read
+        log.debug("reader stopped", exc_info=True)
         reader.warnings.add(
-            "reader-stopped", f"reading stopped early at byte {reader.bytes_done}: {exc}"
+            "reader-stopped",
+            f"reading stopped early at byte {reader.bytes_done} of {reader.bytes_total}: "
+            f"{type(exc).__name__}: {exc}",
         )
     rp.finish()
     if progress is not None:
@@ -590,12 +592,6 @@ def replay_file(
     # for --plot only (NaN = no setpoint); never in the JSON (output.to_json drops "_" keys)
     clean["_plot"] = {"rows": rp.plot.rows, "markers": rp.markers}
     return clean
-
-
-def struct_error() -> type[Exception]:
-    import struct
-
-    return struct.error
 
 
 def sanitize(x: Any) -> Any:
