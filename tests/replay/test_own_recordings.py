@@ -110,3 +110,29 @@ def test_pilot_takeover_replays_to_the_live_decision(autopilot: str, tmp_path: P
     assert wd["stopped"]["to_mode"] == ("POSCTL" if autopilot == "px4" else "LOITER")
     assert wd["handover"] is None
     assert wd["replans"] == r.summary["replans"]
+
+
+def test_position_jump_replan_replays_to_the_live_replan(tmp_path: Path) -> None:
+    """An estimator reset moves the reported position by 3 m: live, the watchdog replans once
+    and the flight still ends well; the replay of the recording replans as many times."""
+    from tests.integration.test_fly_support import px4_link, run
+
+    tlog = tmp_path / "jump.tlog"
+    opts = MockOptions(speedup=2.0, start_airborne=True, start_position_ned_m=(0.0, 0.0, -5.0))
+    with Px4Mock(options=opts) as mock:
+        t = threading.Timer(2.5, mock.inject, args=("position_jump",),
+                            kwargs={"offset_ned_m": (0.0, 3.0, 0.0)})  # fmt: skip
+        t.daemon = True
+        t.start()
+        r = run(px4_link(mock, record_path=str(tlog)), goal_position_m=(8.0, 0.0, -5.0),
+                duration_s=10.0)  # fmt: skip
+        t.join()
+    assert r.summary["status"] == "ok" and r.summary["replans"] >= 1
+
+    res = replay_file(tlog)
+    g = max((s for s in res["segments"] if s["mode"] == "OFFBOARD"), key=lambda s: s["duration_s"])
+    wd = g["watchdog"]
+    assert wd["outcome"] == "completed", wd
+    assert wd["replans"] == r.summary["replans"], (wd, r.summary)
+    replan = next(e for e in wd["events"] if e["action"] == "replan")
+    assert 2.5 < replan["deviation_m"] < 3.5

@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,6 +46,7 @@ DERIV_MAX_DT_S = 1.0  # ... and at most this long for the drag fit
 EFFORT_MAX_DT_S = 5.0  # ... and for the flown effort (the mean acceleration over a short gap)
 MIN_EFFORT_COVERAGE = 0.9  # the flown effort is reported where it covers this much
 MIN_WHATIF_S = 1.0
+REPLAN_SETTLE_S = 1.0  # against recorded setpoints: how long a replan may take to show
 MAX_EVENTS = 50
 _READERS: dict[str, Callable[[Path], LogReader]] = {
     "tlog": TlogReader,
@@ -98,54 +100,74 @@ class _Watch:
         self.engaged = False
         self.engaged_at: float | None = None
         self.handover: dict[str, Any] | None = None
+        # live, a replan replaces the plan at once; against recorded setpoints the new plan
+        # shows as the setpoints recorded after the replan: until one arrives, no deviation
+        self.replanned_at: float | None = None
 
     def run_until(
         self,
         t_end: float,
         state: StateSample,
-        expected: Callable[[float], tuple[float, float, float] | None],
+        expected: Callable[[float, StateSample], tuple[float, float, float] | None],
         replan: Callable[[float, StateSample], None] | None = None,
     ) -> None:
-        """Ticks from the next tick up to ``t_end`` (exclusive), with ``state`` the latest."""
-        if self.stopped is not None:
-            return
+        """Grid ticks from the next tick up to ``t_end`` (exclusive), ``state`` the latest."""
         if self.next_tick is None:
             self.next_tick = state.t_s
-        while self.next_tick < t_end:
+        while self.next_tick < t_end and self.stopped is None:
             t = self.next_tick
             self.next_tick = t + MONITOR_PERIOD_S
-            if not self.engaged:
-                # live, the watchdog runs once the companion has engaged (armed): so here
-                if state.armed is False:
-                    continue
-                self.engaged = True
-                self.engaged_at = t
-            d = replay_decide(
-                WatchdogInput(t, state, expected(t), self.replans, self.as_if_guided), self.limits
-            )
-            self.ticks += 1
-            key = (d.action.value, d.reason.value)
-            self.counts[f"{key[0]}:{key[1]}"] = self.counts.get(f"{key[0]}:{key[1]}", 0) + 1
-            if d.action is Action.CONTINUE:
-                self._last_key = key
-                continue
-            if len(self.events) < MAX_EVENTS and key != self._last_key:
-                self.events.append(
-                    {
-                        "t_s": t,
-                        "action": key[0],
-                        "reason": key[1],
-                        "deviation_m": _f(d.deviation_m),
-                    }
-                )
-            self._last_key = key
-            if d.action is Action.REPLAN:
-                self.replans += 1
-                if replan is not None:
-                    replan(t, state)
-            else:  # HOLD or ABORT: the live flight would end here
-                self.stopped = {"t_s": t, "action": key[0], "reason": key[1]}
+            self._tick(t, state, expected, replan)
+
+    def on_sample(
+        self,
+        state: StateSample,
+        expected: Callable[[float, StateSample], tuple[float, float, float] | None],
+        replan: Callable[[float, StateSample], None] | None = None,
+    ) -> None:
+        """One evaluation as each sample arrives. Live, the 20 Hz tick may or may not fall
+        between a deviating sample and the companion's own replan that the recording then
+        shows; evaluating every sample makes the replay see what the live tick could see."""
+        if self.next_tick is None:
+            self.next_tick = state.t_s + MONITOR_PERIOD_S
+        if self.stopped is None:
+            self._tick(state.t_s, state, expected, replan)
+
+    def _tick(
+        self,
+        t: float,
+        state: StateSample,
+        expected: Callable[[float, StateSample], tuple[float, float, float] | None],
+        replan: Callable[[float, StateSample], None] | None,
+    ) -> None:
+        if not self.engaged:
+            # live, the watchdog runs once the companion has engaged (armed): so here
+            if state.armed is False:
                 return
+            self.engaged = True
+            self.engaged_at = t
+        d = replay_decide(
+            WatchdogInput(t, state, expected(t, state), self.replans, self.as_if_guided),
+            self.limits,
+        )
+        self.ticks += 1
+        key = (d.action.value, d.reason.value)
+        self.counts[f"{key[0]}:{key[1]}"] = self.counts.get(f"{key[0]}:{key[1]}", 0) + 1
+        if d.action is Action.CONTINUE:
+            self._last_key = key
+            return
+        if len(self.events) < MAX_EVENTS and key != self._last_key:
+            self.events.append(
+                {"t_s": t, "action": key[0], "reason": key[1], "deviation_m": _f(d.deviation_m)}
+            )
+        self._last_key = key
+        if d.action is Action.REPLAN:
+            self.replans += 1
+            self.replanned_at = t
+            if replan is not None:
+                replan(t, state)
+        else:  # HOLD or ABORT: the live flight would end here
+            self.stopped = {"t_s": t, "action": key[0], "reason": key[1]}
 
     def boundary(self, t: float, nxt: StateSample) -> None:
         """The mode left GUIDED/OFFBOARD: live, the next watchdog tick sees the new mode.
@@ -177,7 +199,7 @@ class _Watch:
             "as_if_guided": self.as_if_guided,
             "ticks": self.ticks,
             "engaged_at_s": self.engaged_at,
-            "period_s": MONITOR_PERIOD_S,
+            "period_s": MONITOR_PERIOD_S,  # plus one evaluation at each state sample
             "replans": self.replans,
             "decisions": dict(sorted(self.counts.items())),
             "events": self.events,
@@ -237,6 +259,7 @@ class _Replay:
         self.all_segments = 0
         self.seg: _Segment | None = None
         self.sp: Setpoint | None = None
+        self.sp_hist: deque[Setpoint] = deque(maxlen=256)  # recent setpoints (bounded)
         self.setpoints = 0
         self.states = 0
         self.first_t: float | None = None
@@ -254,10 +277,16 @@ class _Replay:
             self.warn.add("sp-order", "setpoints out of time order were ignored")
             return
         self.sp = sp
+        self.sp_hist.append(sp)
         self.setpoints += 1
 
     def _ref(self, t: float) -> Setpoint | None:
-        sp = self.sp
+        """The setpoint in force at ``t`` (the latest recorded at or before it), if fresh."""
+        sp = None
+        for cand in reversed(self.sp_hist):
+            if cand.t_s <= t:
+                sp = cand
+                break
         if sp is None or t - sp.t_s > SETPOINT_TIMEOUT_S:
             return None
         return sp
@@ -321,8 +350,10 @@ class _Replay:
                     self.track_all.add(err)
                 if ref.velocity_ned_m_s is not None:
                     seg.track_vel.add(math.dist(v, ref.velocity_ned_m_s))
-            if seg.watch is not None and seg.n > 1:
-                seg.watch.run_until(s.t_s, seg.last, self._expected_sp)
+            if seg.watch is not None:
+                if seg.n > 1:
+                    seg.watch.run_until(s.t_s, seg.last, self._expected_sp)
+                seg.watch.on_sample(s, self._expected_sp)
             seg.buffer.add(
                 (s.t_s, *p, *v)  # for the own-plan watchdog at the segment's end
             )
@@ -334,9 +365,23 @@ class _Replay:
     def r_has_setpoints(self) -> bool:
         return self.setpoints > 0 or bool(getattr(self.r, "setpoint_source", None))
 
-    def _expected_sp(self, t: float) -> tuple[float, float, float] | None:
-        ref = self._ref(t)
-        return None if ref is None else ref.position_ned_m
+    def _expected_sp(self, t: float, st: StateSample) -> tuple[float, float, float] | None:
+        # live, the state is compared with the plan at the state's own sample time
+        ref = self._ref(st.t_s)
+        if ref is None or ref.position_ned_m is None:
+            return None
+        w = self.seg.watch if self.seg is not None else None
+        if w is not None and w.replanned_at is not None:
+            # live, a replan restarts the plan from the measured state. Against recorded
+            # setpoints, wait (at most REPLAN_SETTLE_S) for a setpoint recorded after the
+            # replan that is back within the replan threshold: mavtraj's own new plan.
+            settled = ref.t_s > w.replanned_at and (
+                math.dist(ref.position_ned_m, st.position_ned_m) <= w.limits.replan_deviation_m
+            )
+            if not settled and t - w.replanned_at < REPLAN_SETTLE_S:
+                return None
+            w.replanned_at = None
+        return ref.position_ned_m
 
     def _derivatives(self, seg: _Segment, s: StateSample) -> None:
         a0 = self.anchor
@@ -472,7 +517,7 @@ class _Replay:
         goal = BoundaryState(seg.last.position_ned_m, seg.last.velocity_ned_m_s)
         veh = self.prof.vehicle("ned")
 
-        def expected(t: float) -> tuple[float, float, float] | None:
+        def expected(t: float, _st: StateSample) -> tuple[float, float, float] | None:
             tr: Trajectory | None = plan["traj"]
             if tr is None:
                 return None
@@ -514,6 +559,7 @@ class _Replay:
             )
             if prev is not None:
                 w.run_until(st.t_s, prev, expected, replan)
+            w.on_sample(st, expected, replan)
             prev = st
         if prev is not None and t_next is not None:
             w.run_until(t_next, prev, expected, replan)
