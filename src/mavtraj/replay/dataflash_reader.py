@@ -26,8 +26,6 @@ logs is GPS time of week: then the boot-time ``T`` field is used.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import logging
 import math
 import struct
@@ -136,15 +134,18 @@ class DataflashReader:
                             break
                         try:
                             ftype, flen, name, form, cols = _FMT_STRUCT.unpack_from(buf, off + 3)
-                            # DFFormat prints (stdout) before raising on a bad format char
-                            with contextlib.redirect_stdout(io.StringIO()):
-                                df = DFFormat(
-                                    ftype,
-                                    name.split(b"\x00")[0].decode("ascii"),
-                                    flen,
-                                    form.split(b"\x00")[0].decode("ascii"),
-                                    cols.split(b"\x00")[0].decode("ascii"),
-                                )
+                            form_s = form.split(b"\x00")[0].decode("ascii")
+                            # DFFormat prints to stdout before raising on an unknown format
+                            # char: check first (redirecting stdout is not thread-safe)
+                            if not form_s or any(c not in FORMAT_TO_STRUCT for c in form_s):
+                                raise ValueError(f"unknown format chars in {form_s!r}")
+                            df = DFFormat(
+                                ftype,
+                                name.split(b"\x00")[0].decode("ascii"),
+                                flen,
+                                form_s,
+                                cols.split(b"\x00")[0].decode("ascii"),
+                            )
                             new = _Fmt(df)
                             if new.struct.size + 3 != flen:
                                 raise ValueError("length does not match the format")
