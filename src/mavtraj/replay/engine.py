@@ -269,7 +269,6 @@ class _Replay:
         self.plot = Decimator(opts.plot_points)
         self.markers: list[tuple[float, str]] = []
         self.track_all = Quantiles()
-        self.out_of_order = 0
 
     # -------------------------------------------------------------- streaming
     def feed_setpoint(self, sp: Setpoint) -> None:
@@ -299,7 +298,6 @@ class _Replay:
         last = self.last
         if last is not None:
             if s.t_s <= last.t_s:
-                self.out_of_order += 1
                 self.warn.add(
                     "order",
                     f"state samples out of time order or repeated were skipped (first at "
@@ -354,8 +352,16 @@ class _Replay:
                 if seg.n > 1:
                     seg.watch.run_until(s.t_s, seg.last, self._expected_sp)
                 seg.watch.on_sample(s, self._expected_sp)
+            # for the own-plan watchdog at the segment's end (NaN = unknown)
             seg.buffer.add(
-                (s.t_s, *p, *v)  # for the own-plan watchdog at the segment's end
+                (
+                    s.t_s,
+                    *p,
+                    *v,
+                    math.nan if s.armed is None else float(s.armed),
+                    math.nan if s.heartbeat_t_s is None else s.heartbeat_t_s,
+                    math.nan if s.host_t_s is None else s.host_t_s,
+                )
             )
             self._derivatives(seg, s)
         seg.last = s
@@ -418,8 +424,6 @@ class _Replay:
         if seg.analyse:
             if seg.watch is not None and t_next is not None:
                 seg.watch.run_until(t_next, seg.last, self._expected_sp)
-                if nxt is not None and seg.guided and not nxt.guided:
-                    seg.watch.boundary(t_next, nxt)
             out["flown"] = {
                 "distance_m": seg.distance,
                 "max_speed_m_s": seg.max_speed,
@@ -428,8 +432,11 @@ class _Replay:
             }
             out["tracking"] = self._tracking(seg)
             sol = self._what_if(seg, out)
-            if seg.watch is None:
+            if seg.watch is None or seg.setpoint_samples == 0:
+                # no recorded setpoint in this segment: mavtraj's own plan is the reference
                 seg.watch = self._own_plan_watch(seg, sol, t_next)
+            if t_next is not None and nxt is not None and seg.guided and not nxt.guided:
+                seg.watch.boundary(t_next, nxt)
             out["watchdog"] = seg.watch.summary()
             for ev in seg.watch.events:
                 self.markers.append((ev["t_s"], ev["action"]))
@@ -542,7 +549,12 @@ class _Replay:
                 "long segments: the own-plan watchdog ran on a thinned copy of the samples",
             )
         prev: StateSample | None = None
+
+        def opt(x: float) -> float | None:
+            return None if math.isnan(x) else x
+
         for row in rows:
+            armed = opt(row[7])
             st = StateSample(
                 row[0],
                 (row[1], row[2], row[3]),
@@ -552,10 +564,11 @@ class _Replay:
                 None,
                 seg.mode,
                 seg.guided,
-                seg.last.armed,
+                None if armed is None else armed != 0.0,
                 seg.last.landed,
+                opt(row[8]),
                 None,
-                None,
+                opt(row[9]),
             )
             if prev is not None:
                 w.run_until(st.t_s, prev, expected, replan)
