@@ -126,3 +126,27 @@ def test_missing_file(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> Non
     assert main(["replay", str(tmp_path / "nothing.tlog"), "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert "nothing.tlog" in err and "Traceback" not in err
+
+
+def test_progress_bar_on_a_long_log_goes_to_stderr(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import sys
+
+    log = shared_log("px4_sih_ulg")  # 11.6 MB: over the 2 MB threshold
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
+    assert main(["replay", str(log), "--json"]) == 0
+    out, err = capsys.readouterr()
+    _strict(out)  # stdout stays strict JSON
+    assert "B/s" in err or "MB" in err  # tqdm's byte counter
+
+
+def test_default_profile_missing_is_a_clear_error(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    import mavtraj.replay.engine as engine
+
+    monkeypatch.setattr(engine, "DEFAULT_PROFILE", tmp_path / "none.toml")
+    log = shared_log("pyulog_sample_ulg")
+    assert main(["replay", str(log), "--no-progress"]) == 2
+    assert "give --vehicle FILE.toml" in capsys.readouterr().err

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from mavtraj.config import VehicleProfile, load_vehicle
-from mavtraj.errors import InvalidInputError, MavtrajError
+from mavtraj.errors import ConfigError, InvalidInputError, MavtrajError
 from mavtraj.fly import MONITOR_PERIOD_S
 from mavtraj.replay.analyses import Decimator, DragFit, Quantiles, body_z_ned
 from mavtraj.replay.csv_reader import CsvReader
@@ -66,7 +66,14 @@ class ReplayOptions:
     plot_points: int = 5000
 
     def vehicle_profile(self) -> VehicleProfile:
-        return self.profile if self.profile is not None else load_vehicle(DEFAULT_PROFILE)
+        if self.profile is not None:
+            return self.profile
+        if not DEFAULT_PROFILE.is_file():  # an install without the repository's configs/
+            raise ConfigError(
+                f"the default vehicle profile {str(DEFAULT_PROFILE)!r} is not there: "
+                "give --vehicle FILE.toml"
+            )
+        return load_vehicle(DEFAULT_PROFILE)
 
 
 def open_reader(path: str | Path) -> LogReader:
