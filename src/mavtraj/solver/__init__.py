@@ -5,6 +5,7 @@ given by ``Vehicle.gravity_m_s2``.
 """
 
 from mavtraj.solver._batch import BatchSolution, solve_many
+from mavtraj.solver._limits import Limits
 from mavtraj.solver._solve import LONG_HAUL_MIN_Q, LONG_HAUL_TOL_M, Problem, Solution, solve
 from mavtraj.solver._trajectory import Trajectory, TrajectorySample
 from mavtraj.solver._types import AeroDrag, BoundaryState, Vehicle
@@ -15,6 +16,7 @@ __all__ = [
     "AeroDrag",
     "BatchSolution",
     "BoundaryState",
+    "Limits",
     "Problem",
     "Solution",
     "Trajectory",

@@ -1,4 +1,8 @@
-"""solve(): fixed or optimal free final time, exact or long-haul, with speed and thrust limits."""
+"""solve(): fixed or optimal free final time, exact or long-haul, within a flight envelope.
+
+The envelope (:class:`~mavtraj.solver.Limits`): speed, thrust and tilt, and the autopilots'
+horizontal / climb / descent speeds and horizontal / up / down accelerations.
+"""
 
 from __future__ import annotations
 
@@ -14,6 +18,7 @@ from scipy.optimize import brentq, minimize_scalar
 from mavtraj.errors import InvalidInputError
 from mavtraj.solver import _kernel
 from mavtraj.solver._kernel import ExactAxes, exact_axes, exact_hamiltonian_dt
+from mavtraj.solver._limits import LIMIT_UNITS, SPEED_LIMITS, Limits, max_excess
 from mavtraj.solver._trajectory import FloatArray, Trajectory
 from mavtraj.solver._types import AeroDrag, BoundaryState, Vec3, Vehicle, finite_float
 
@@ -57,6 +62,18 @@ class Problem:
     method: Method = "auto"
     long_haul_tol_m: float = LONG_HAUL_TOL_M
     max_tilt_deg: float | None = None
+    # The autopilots' envelope (see mavtraj.solver.Limits; vertical = along gravity).
+    max_horizontal_speed_m_s: float | None = None
+    max_climb_speed_m_s: float | None = None
+    max_descent_speed_m_s: float | None = None
+    max_horizontal_acceleration_m_s2: float | None = None
+    max_up_acceleration_m_s2: float | None = None
+    max_down_acceleration_m_s2: float | None = None
+
+    @property
+    def limits(self) -> Limits:
+        """Every limit of this problem as one :class:`Limits`."""
+        return Limits(**{name: getattr(self, name) for name in _LIMIT_FIELDS})
 
     def __repr__(self) -> str:
         args = [repr(self.start), repr(self.goal), repr(self.vehicle)]
@@ -64,6 +81,9 @@ class Problem:
             v = getattr(self, name)
             if v is not None:
                 args.append(f"{name}={v!r}")
+        env = {n: getattr(self, n) for n in _ENVELOPE_FIELDS if getattr(self, n) is not None}
+        if env:
+            args.append("limits=Limits(" + ", ".join(f"{k}={v!r}" for k, v in env.items()) + ")")
         if self.method != "auto":
             args.append(f"method={self.method!r}")
         if self.long_haul_tol_m != LONG_HAUL_TOL_M:
@@ -99,6 +119,7 @@ class Problem:
             "max_speed_m_s": self.max_speed_m_s,
             "max_thrust_n": self.max_thrust_n,
             "max_tilt_deg": self.max_tilt_deg,
+            **{name: getattr(self, name) for name in _ENVELOPE_FIELDS},
             "method": self.method,
             "long_haul_tol_m": self.long_haul_tol_m,
         }
@@ -118,11 +139,13 @@ class Problem:
                 max_tilt_deg=d.get("max_tilt_deg"),
                 method=d.get("method", "auto"),
                 long_haul_tol_m=d.get("long_haul_tol_m", LONG_HAUL_TOL_M),
+                **{name: d.get(name) for name in _ENVELOPE_FIELDS},
             )
         except (KeyError, TypeError) as exc:
             raise InvalidInputError(f"malformed problem description: {exc}") from None
 
     def solve(self) -> Solution:
+        env = {n: getattr(self, n) for n in _ENVELOPE_FIELDS if getattr(self, n) is not None}
         return solve(
             self.start,
             self.goal,
@@ -131,17 +154,31 @@ class Problem:
             max_speed_m_s=self.max_speed_m_s,
             max_thrust_n=self.max_thrust_n,
             max_tilt_deg=self.max_tilt_deg,
+            limits=Limits(**env) if env else None,
             method=self.method,
             long_haul_tol_m=self.long_haul_tol_m,
         )
+
+
+#: The limits a Problem carries: the original three, then the envelope's six.
+_ENVELOPE_FIELDS: tuple[str, ...] = (
+    "max_horizontal_speed_m_s",
+    "max_climb_speed_m_s",
+    "max_descent_speed_m_s",
+    "max_horizontal_acceleration_m_s2",
+    "max_up_acceleration_m_s2",
+    "max_down_acceleration_m_s2",
+)
+_LIMIT_FIELDS: tuple[str, ...] = ("max_speed_m_s", "max_thrust_n", "max_tilt_deg", *_ENVELOPE_FIELDS)
 
 
 class Solution:
     """What a solve found. ``status`` says what happened; ``trajectory`` is None if infeasible.
 
     status: ``"ok"`` (optimal, or the fixed duration asked for, limits respected),
-    ``"limit_binding"`` (the optimum broke a limit: this is the shortest duration that
-    respects it), ``"infeasible"`` (no plan: see ``message``).
+    ``"limit_binding"`` (the optimum broke a limit: this is the cheapest duration that
+    respects them all; ``binding_limits`` names the limits at their bound),
+    ``"infeasible"`` (no plan: ``message`` names the limit and its value).
 
     Attributes: duration_s [s]; cost J (including C_I * duration); method ("exact" or
     "long_haul"); drag_kg_s (the kd used); characteristic_q (Q = kd tf / m);
@@ -152,6 +189,7 @@ class Solution:
     __slots__ = (
         "_args",
         "_problem",
+        "binding_limits",
         "boundary_defect_m",
         "boundary_defect_m_s",
         "characteristic_q",
@@ -183,8 +221,10 @@ class Solution:
         solve_time_s: float = 0.0,
         iterations: int = 0,
         extra: dict[str, float] | None = None,
+        binding_limits: tuple[str, ...] = (),
     ) -> None:
         self.status = status
+        self.binding_limits = binding_limits
         # The problem is built on first access: a single solve is cheaper without it.
         if isinstance(problem, Problem):
             self._problem: Problem | None = problem
@@ -212,6 +252,7 @@ class Solution:
         "message": "",
         "iterations": 0,
         "_problem": None,
+        "binding_limits": (),
     }
 
     def __getattr__(self, name: str) -> Any:
@@ -277,13 +318,26 @@ class Solution:
             "boundary_defect_m_s": self.boundary_defect_m_s,
             "solve_time_s": self.solve_time_s,
         }
+        out["binding_limits"] = list(self.binding_limits)
         if self.trajectory is not None:
-            vmax, tv = self.trajectory.max_speed()
-            tmax, tt = self.trajectory.max_thrust()
-            amax, ta = self.trajectory.max_acceleration()
-            if any(self.trajectory.vehicle.gravity_m_s2):
-                tilt, ttilt = self.trajectory.max_tilt()
+            tr = self.trajectory
+            vmax, tv = tr.max_speed()
+            tmax, tt = tr.max_thrust()
+            amax, ta = tr.max_acceleration()
+            if any(tr.vehicle.gravity_m_s2):
+                tilt, ttilt = tr.max_tilt()
                 out.update(max_tilt_deg=tilt, t_max_tilt_s=ttilt)
+                for key, fn in (
+                    ("max_horizontal_speed_m_s", tr.max_horizontal_speed),
+                    ("max_climb_speed_m_s", tr.max_climb_speed),
+                    ("max_descent_speed_m_s", tr.max_descent_speed),
+                    ("max_horizontal_acceleration_m_s2", tr.max_horizontal_acceleration),
+                    ("max_up_acceleration_m_s2", tr.max_up_acceleration),
+                    ("max_down_acceleration_m_s2", tr.max_down_acceleration),
+                ):
+                    val, when = fn()
+                    out[key] = val
+                    out["t_" + key.rsplit("_m_s", 1)[0] + "_s"] = when
             out.update(
                 max_speed_m_s=vmax,
                 t_max_speed_s=tv,
@@ -294,6 +348,10 @@ class Solution:
             )
         out.update(self.extra)
         out["problem"] = self.problem.to_dict()
+        # strict JSON: an unknown number (an infeasible plan's duration, cost) is null
+        for k, v in out.items():
+            if isinstance(v, float) and not math.isfinite(v):
+                out[k] = None
         return out
 
     def to_json(self) -> str:
@@ -305,12 +363,21 @@ class Solution:
 class _ExactBuilder:
     """Builds the exact trajectory's coefficient matrix on first use (see _trajectory)."""
 
-    __slots__ = ("ax", "g", "kd", "m", "p0", "tf", "v0")
+    __slots__ = ("ax", "g", "kd", "m", "p0", "tf", "v0", "vf")
 
     def __init__(
-        self, ax: ExactAxes, p0: Vec3, v0: Vec3, m: float, kd: float, tf: float, g: Vec3
+        self,
+        ax: ExactAxes,
+        p0: Vec3,
+        v0: Vec3,
+        m: float,
+        kd: float,
+        tf: float,
+        g: Vec3,
+        vf: Vec3 = (0.0, 0.0, 0.0),
     ) -> None:
         self.ax, self.p0, self.v0, self.m, self.kd, self.tf, self.g = ax, p0, v0, m, kd, tf, g
+        self.vf = vf
 
     def thrust_ends(self) -> tuple[Vec3, Vec3]:
         """T(0) and T(tf) straight from the multipliers: u(0) = mu2(0)/m, u(tf) = lam2/m."""
@@ -321,6 +388,20 @@ class _ExactBuilder:
         t0 = tuple((a * l1[i] + e * l2[i]) / m - m * g[i] for i in range(3))
         t1 = tuple(l2[i] / m - m * g[i] for i in range(3))
         return (t0[0], t0[1], t0[2]), (t1[0], t1[1], t1[2])
+
+    def accel_ends(self) -> tuple[Vec3, Vec3]:
+        """dv/dt at 0 and tf: (u - kd v)/m with u(0), u(tf) as in :meth:`thrust_ends` and
+        v the boundary velocities (which the exact solution meets)."""
+        ax, m = self.ax, self.m
+        a = ax.f1q * self.tf
+        e = math.exp(-ax.q)
+        l1, l2 = ax.lam1, ax.lam2
+        alpha = ax.alpha
+        v0, vf = self.v0, self.vf
+        m2 = m * m
+        a0 = tuple((a * l1[i] + e * l2[i]) / m2 - alpha * v0[i] for i in range(3))
+        a1 = tuple(l2[i] / m2 - alpha * vf[i] for i in range(3))
+        return (a0[0], a0[1], a0[2]), (a1[0], a1[1], a1[2])
 
     def __call__(self) -> FloatArray:
         ax, m, kd, tf = self.ax, self.m, self.kd, self.tf
@@ -430,7 +511,7 @@ class _Case:
         ax, cost, kd, ge = self.exact(tf)
         traj = Trajectory(
             "exp" if ax.q >= 1.0 else "poly",
-            _ExactBuilder(ax, self.p0, self.v0, self.m, kd, tf, ge),
+            _ExactBuilder(ax, self.p0, self.v0, self.m, kd, tf, ge, self.vf),
             ax.alpha,
             tf,
             kd,
@@ -739,6 +820,7 @@ def solve(
     max_speed_m_s: float | None = None,
     max_thrust_n: float | None = None,
     max_tilt_deg: float | None = None,
+    limits: Limits | None = None,
     method: Method = "auto",
     long_haul_tol_m: float = LONG_HAUL_TOL_M,
 ) -> Solution:
@@ -753,6 +835,12 @@ def solve(
         max_thrust_n: thrust-magnitude limit, handled like the speed limit.
         max_tilt_deg: limit on the thrust's angle from "up" (against gravity) [deg], in
             (0, 90): the attitude a multirotor needs; handled like the speed limit.
+        limits: a :class:`~mavtraj.solver.Limits` with any of the above and the autopilots'
+            envelope: horizontal / climb / descent speed, horizontal / up / down kinematic
+            acceleration (vertical = along gravity), each handled like the speed limit
+            (the optimum if it respects them all, else the cheapest duration that does,
+            status ``"limit_binding"``, ``Solution.binding_limits`` naming the ones at their
+            bound). A limit given both here and as a keyword is an input error.
         method: ``"exact"`` (Theorems 1-2), ``"long_haul"`` (Approximation 1, Theorem 3) or
             ``"auto"``: long-haul where its boundary defect is below ``long_haul_tol_m``.
 
@@ -765,6 +853,7 @@ def solve(
         max_speed_m_s is None
         and max_thrust_n is None
         and max_tilt_deg is None
+        and limits is None
         and (method == "auto" or method == "exact")
         and type(start) is BoundaryState
         and type(goal) is BoundaryState
@@ -799,6 +888,22 @@ def solve(
             raise InvalidInputError(
                 "solve.max_tilt_deg needs gravity to define 'up': Vehicle.gravity_m_s2 is zero"
             )
+    env: dict[str, float | None] = dict.fromkeys(_ENVELOPE_FIELDS)
+    if limits is not None:
+        if not isinstance(limits, Limits):
+            raise InvalidInputError(f"solve.limits must be a Limits or None, got {limits!r}")
+        limits.check_vehicle(vehicle.gravity_m_s2, "solve.limits")
+        for name, kw in (("max_speed_m_s", vmax), ("max_thrust_n", tmax), ("max_tilt_deg", tilt)):
+            lv = getattr(limits, name)
+            if lv is not None and kw is not None:
+                raise InvalidInputError(
+                    f"solve.{name}={kw!r} and solve.limits.{name}={lv!r} both given: give one"
+                )
+        vmax = vmax if limits.max_speed_m_s is None else limits.max_speed_m_s
+        tmax = tmax if limits.max_thrust_n is None else limits.max_thrust_n
+        tilt = tilt if limits.max_tilt_deg is None else limits.max_tilt_deg
+        for name in _ENVELOPE_FIELDS:
+            env[name] = getattr(limits, name)
     tol = _opt_float("long_haul_tol_m", long_haul_tol_m)
     if method not in ("auto", "exact", "long_haul"):
         raise InvalidInputError(
@@ -814,6 +919,7 @@ def solve(
         method,
         LONG_HAUL_TOL_M if tol is None else tol,
         tilt,
+        **env,
     )
     case = _Case(start, goal, vehicle)
     return _solve_general(case, problem, t_start)
@@ -864,7 +970,9 @@ def _fast_exact_solution(
 ) -> Solution:
     traj = Trajectory(
         "exp" if ax.q >= 1.0 else "poly",
-        _ExactBuilder(ax, start.position_m, start.velocity_m_s, vehicle.mass_kg, kd, tf, g),
+        _ExactBuilder(
+            ax, start.position_m, start.velocity_m_s, vehicle.mass_kg, kd, tf, g, goal.velocity_m_s
+        ),
         ax.alpha,
         tf,
         kd,
@@ -939,17 +1047,42 @@ def _infeasible(
     )
 
 
-def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
-    vmax, tmax, tilt = problem.max_speed_m_s, problem.max_thrust_n, problem.max_tilt_deg
-    for name, v in (("start", case.v0), ("goal", case.vf)):
+def _boundary_speed_checks(case: _Case, problem: Problem) -> str:
+    """Why a speed limit is infeasible outright (below a boundary velocity's part), or ''."""
+    g = case.g
+    up: tuple[float, ...] | None = None
+    if any(g):
+        gm = max(abs(x) for x in g)  # scaled first: a tiny (even subnormal) g has a norm
+        gs = tuple(x / gm for x in g)
+        n = math.sqrt(gs[0] ** 2 + gs[1] ** 2 + gs[2] ** 2)
+        up = tuple(-x / n for x in gs)
+    for end, v in (("start", case.v0), ("goal", case.vf)):
         speed = math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
-        if vmax is not None and speed > vmax:
-            return _infeasible(
-                problem,
-                f"max_speed_m_s={vmax!r} is below the {name} speed "
-                f"{speed!r} m/s: no trajectory can respect it",
-                t_start,
-            )
+        parts: list[tuple[str, str, float]] = [("max_speed_m_s", "speed", speed)]
+        if up is not None:
+            w = v[0] * up[0] + v[1] * up[1] + v[2] * up[2]
+            h = math.sqrt(max(0.0, sum((v[i] - w * up[i]) ** 2 for i in range(3))))
+            parts += [
+                ("max_horizontal_speed_m_s", "horizontal speed", h),
+                ("max_climb_speed_m_s", "climb speed", w),
+                ("max_descent_speed_m_s", "descent speed", -w),
+            ]
+        for name, what, val in parts:
+            lim = getattr(problem, name)
+            if lim is not None and val > lim:
+                return (
+                    f"{name}={lim!r} is below the {end} {what} "
+                    f"{val!r} m/s: no trajectory can respect it"
+                )
+    return ""
+
+
+def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
+    limits = problem.limits
+    items = limits.items()
+    why = _boundary_speed_checks(case, problem) if items else ""
+    if why:
+        return _infeasible(problem, why, t_start)
 
     # 1. Which method, and the unconstrained duration.
     iterations = 0
@@ -982,47 +1115,40 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
     traj, cost, kd, dm, dms = plan(tf)
     status: Status = "ok"
     message = ""
-    if vmax is not None or tmax is not None or tilt is not None:
+    binding: tuple[str, ...] = ()
+    if items and max_excess(items, traj) > 0.0:
+        broken = limits.violations(traj)
+        if problem.duration_s is not None:
+            return _infeasible(
+                problem,
+                f"the fixed duration_s={tf!r} breaks the limit {', '.join(broken)} "
+                f"({limits.describe(traj, broken)}); leave duration_s free to stretch it",
+                t_start,
+                tf,
+                method,
+            )
+        downward = any(name not in SPEED_LIMITS for name, _ in items)
 
         def excess(tr: Trajectory) -> float:
-            e = -math.inf
-            if vmax is not None:
-                e = max(e, tr.max_speed()[0] / vmax - 1.0)
-            if tmax is not None:
-                e = max(e, tr.max_thrust()[0] / tmax - 1.0)
-            if tilt is not None:
-                e = max(e, tr.max_tilt()[0] / tilt - 1.0)
-            return e
+            return max_excess(items, tr)
 
-        if excess(traj) > 0.0:
-            if problem.duration_s is not None:
-                return _infeasible(
-                    problem,
-                    f"the fixed duration_s={tf!r} breaks the limit "
-                    f"({_limit_text(traj, problem)}); leave duration_s free to stretch it",
-                    t_start,
-                    tf,
-                    method,
-                )
-            found = _cheapest_feasible(
-                tf, plan, excess, downward=tmax is not None or tilt is not None
+        found = _cheapest_feasible(tf, plan, excess, downward=downward)
+        iterations += found[1]
+        if found[0] is None:
+            return _infeasible(
+                problem, _infeasible_why(tf, plan, items, traj, limits), t_start, tf, method
             )
-            iterations += found[1]
-            if found[0] is None:
-                return _infeasible(
-                    problem,
-                    f"no duration from {tf / _MAX_SHRINK!r} to {tf * _MAX_STRETCH!r} s "
-                    f"respects the limits (at the optimum: {_limit_text(traj, problem)})",
-                    t_start,
-                    tf,
-                    method,
-                )
-            tf_b = found[0]
-            traj, cost, kd, dm, dms = plan(tf_b)
-            status = "limit_binding"
-            how = "stretched" if tf_b > tf else "shortened"
-            message = f"the optimal duration {tf!r} s breaks the limit; {how} to {tf_b!r} s"
-            tf = tf_b
+        tf_b = found[0]
+        traj, cost, kd, dm, dms = plan(tf_b)
+        status = "limit_binding"
+        binding = tuple(limits.active(traj))
+        how = "stretched" if tf_b > tf else "shortened"
+        message = (
+            f"the optimal duration {tf!r} s breaks the limit {', '.join(broken)}; "
+            f"{how} to {tf_b!r} s"
+            + (f", where {', '.join(binding)} bind" if binding else "")
+        )
+        tf = tf_b
     return Solution(
         status,
         problem,
@@ -1037,6 +1163,34 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
         message=message,
         solve_time_s=time.perf_counter() - t_start,
         iterations=iterations,
+        binding_limits=binding,
+    )
+
+
+def _infeasible_why(
+    tf: float, plan: Any, items: list[tuple[str, float]], traj: Trajectory, limits: Limits
+) -> str:
+    """Which limit (alone) no duration meets, or that only their combination fails."""
+    broken = limits.violations(traj)
+    alone = []
+    for name in broken:
+        one = [(n, v) for n, v in items if n == name]
+        found, _ = _cheapest_feasible(
+            tf,
+            plan,
+            lambda tr, one=one: max_excess(one, tr),
+            downward=name not in SPEED_LIMITS,
+        )
+        if found is None:
+            alone.append(name)
+    span = f"no duration from {tf / _MAX_SHRINK!r} to {tf * _MAX_STRETCH!r} s"
+    if alone:
+        which = ", ".join(f"{n}={getattr(limits, n)!r} {LIMIT_UNITS[n]}" for n in alone)
+        return f"{span} respects {which} (at the optimum: {limits.describe(traj, alone)})"
+    which = ", ".join(f"{n}={v!r} {LIMIT_UNITS[n]}" for n, v in items)
+    return (
+        f"{span} respects the limits together ({which}); each alone can be met "
+        f"(at the optimum: {limits.describe(traj)})"
     )
 
 
@@ -1105,23 +1259,6 @@ def _cheapest_feasible(
     if not cands:
         return None, n
     return min(cands, key=cost), n
-
-
-def _limit_text(tr: Trajectory, problem: Problem) -> str:
-    parts = []
-    if problem.max_speed_m_s is not None:
-        parts.append(
-            f"peak speed {tr.max_speed()[0]:.6g} m/s vs max_speed_m_s={problem.max_speed_m_s!r}"
-        )
-    if problem.max_thrust_n is not None:
-        parts.append(
-            f"peak thrust {tr.max_thrust()[0]:.6g} N vs max_thrust_n={problem.max_thrust_n!r}"
-        )
-    if problem.max_tilt_deg is not None:
-        parts.append(
-            f"peak tilt {tr.max_tilt()[0]:.6g} deg vs max_tilt_deg={problem.max_tilt_deg!r}"
-        )
-    return "; ".join(parts)
 
 
 def _long_haul_ok(case: _Case, problem: Problem, tf: float) -> bool:

@@ -195,19 +195,25 @@ class Trajectory:
         return s.position[0], s.velocity[0]
 
     # -- peaks ----------------------------------------------------------------------------
-    def _peak(self, cols: slice, extra: FloatArray | None = None) -> tuple[float, float]:
+    def _peak(
+        self, cols: slice, extra: FloatArray | None = None, proj: FloatArray | None = None
+    ) -> tuple[float, float]:
         """Max over [0, tf] of |X(t)| for the columns ``cols``; returns (value, time).
 
+        ``proj`` (3 x 3, symmetric) projects X first (e.g. onto the horizontal plane).
         Interior candidates: roots of d|X|^2/dt = 2 X . X' found by bracketing on a grid and
         polishing with Brent's method, plus any ``extra`` candidate times (e.g. the roots of
         Theorem 4's quartic).
         """
         tf = self.duration_s
-        if tf <= 0.0:
-            x0 = self.sample(np.array([0.0]))
-            return float(np.linalg.norm(self._eval(x0.t, self.coefficients)[0, cols])), 0.0
         c = self.coefficients[:, cols]
+        if proj is not None:
+            c = c @ proj
+        if tf <= 0.0:
+            return float(np.linalg.norm(self._eval(np.array([0.0]), c)[0])), 0.0
         dc = self._derivative_coefficients[:, cols]
+        if proj is not None:
+            dc = dc @ proj
 
         def f(tt: float) -> float:
             b = self._basis_matrix(np.array([tt]))
@@ -225,6 +231,10 @@ class Trajectory:
             lo, hi = float(grid[i]), float(grid[i + 1])
             if fx[i + 1] == 0.0:
                 cand.append(hi)
+            elif (f(lo) > 0.0) == (f(hi) > 0.0):
+                # one-point evaluation rounds differently from the grid's (|X| ~ 0 there):
+                # no clean bracket, the grid points are the candidates
+                cand.extend((lo, hi))
             else:
                 cand.append(brentq(f, lo, hi, xtol=1e-14 * max(tf, 1.0), rtol=8.9e-16))
         if extra is not None:
@@ -234,11 +244,12 @@ class Trajectory:
         k = int(np.argmax(vals))
         return float(vals[k]), float(tc[k])
 
-    def _quartic_candidates(self) -> FloatArray | None:
+    def _quartic_candidates(self, proj: FloatArray | None = None) -> FloatArray | None:
         """Theorem 4: interior stationary points of |v|^2 from a quartic in y = exp(-alpha(tf-t)).
 
         With v = Vc + Vz z + Vy y and y z = E = exp(-Q), d|v|^2/dt = 0 becomes
         |Vy|^2 y^4 + (Vc.Vy) y^3 - (Vc.Vz) E y - |Vz|^2 E^2 = 0 on y in [E, 1].
+        A linear projection of v (``proj``: the horizontal part) has the same form.
         Only meaningful on the exponential basis and while E^2 does not underflow.
         """
         if self._basis != "exp":
@@ -248,6 +259,8 @@ class Trajectory:
         if q > 300.0:
             return None  # E^2 underflows relative to the other coefficients
         c = self.coefficients[:, _V]
+        if proj is not None:
+            c = c @ proj
         vc, vz, vy = c[0], c[2], c[3]
         e = math.exp(-q)
         poly = np.array([vy @ vy, vc @ vy, 0.0, -(vc @ vz) * e, -(vz @ vz) * e * e])
@@ -290,12 +303,7 @@ class Trajectory:
         angle to a fixed axis has at most one stationary point, where
         (D.u)|P|^2 = (P.u)(P.D), which is linear in s; the peak is at an end or there.
         """
-        g = np.asarray(self.vehicle.gravity_m_s2)
-        gmax = float(np.abs(g).max())
-        if gmax == 0.0:
-            raise InvalidInputError("tilt needs gravity to define 'up': gravity_m_s2 is zero")
-        g = g / gmax  # scaled first, so that a tiny (even subnormal) gravity still has a norm
-        up = -g / float(np.linalg.norm(g))
+        up = self._up("tilt")
         tf = self.duration_s
         a_vec, b_vec = self._thrust_ends()
         d_vec = b_vec - a_vec
@@ -328,3 +336,130 @@ class Trajectory:
     def max_acceleration(self) -> tuple[float, float]:
         """Peak |dv/dt| [m/s^2] on [0, duration] and when [s]."""
         return self._peak(_A)
+
+    # -- the autopilots' envelope: horizontal / vertical (along gravity) -------------------
+    def _up(self, what: str) -> FloatArray:
+        """The unit vector against gravity; an input error naming ``what`` if g is zero."""
+        g = np.asarray(self.vehicle.gravity_m_s2, dtype=np.float64)
+        gmax = float(np.abs(g).max())
+        if gmax == 0.0:
+            raise InvalidInputError(f"{what} needs gravity to define 'up': gravity_m_s2 is zero")
+        g = g / gmax  # scaled first, so that a tiny (even subnormal) gravity still has a norm
+        up: FloatArray = -g / float(np.linalg.norm(g))
+        return up
+
+    def _accel_ends(self) -> tuple[FloatArray, FloatArray]:
+        """dv/dt at t = 0 and t = duration (cheap where the builder knows them)."""
+        ends_fn = getattr(self._coef_builder, "accel_ends", None)
+        if ends_fn is not None and self._coef is None:
+            a, b = ends_fn()
+            return np.asarray(a), np.asarray(b)
+        ends = self._eval(np.array([0.0, self.duration_s]), self.coefficients)[:, _A]
+        return ends[0], ends[1]
+
+    def max_horizontal_acceleration(self) -> tuple[float, float]:
+        """Peak |dv/dt| across gravity [m/s^2] and when [s]: exact, at an end point.
+
+        Every plan's acceleration obeys a'' = alpha^2 a (alpha = kd/m; exact and long-haul:
+        a = A exp(-alpha t) + B exp(-alpha (tf - t)); at kd = 0, a is affine in t), so for
+        any projection P, d^2/dt^2 (1/2 |P a|^2) = |P a'|^2 + alpha^2 |P a|^2 >= 0: |P a| is
+        convex-squared and peaks at t = 0 or t = duration.
+        """
+        up = self._up("max_horizontal_acceleration")
+        a0, a1 = self._accel_ends()
+        h0 = float(np.linalg.norm(a0 - (a0 @ up) * up))
+        h1 = float(np.linalg.norm(a1 - (a1 @ up) * up))
+        return (h0, 0.0) if h0 >= h1 else (h1, self.duration_s)
+
+    def max_up_acceleration(self) -> tuple[float, float]:
+        """Peak dv/dt against gravity [m/s^2] (negative: never accelerating up) and when [s].
+
+        s(t) = a(t).up obeys s'' = alpha^2 s, so s is convex wherever it is positive: a
+        positive peak is at an end point. If s <= 0 at both ends, s is concave throughout
+        and its peak is the single root of s' (bracketed, Brent's method) or an end.
+        """
+        return self._vertical_accel_peak(self._up("max_up_acceleration"))
+
+    def max_down_acceleration(self) -> tuple[float, float]:
+        """Peak dv/dt along gravity [m/s^2] (kinematic: free fall would be |g|) and when [s];
+        exact as :meth:`max_up_acceleration`."""
+        return self._vertical_accel_peak(-self._up("max_down_acceleration"))
+
+    def _vertical_accel_peak(self, axis: FloatArray) -> tuple[float, float]:
+        tf = self.duration_s
+        a0, a1 = self._accel_ends()
+        s0, s1 = float(a0 @ axis), float(a1 @ axis)
+        best = (s0, 0.0) if s0 >= s1 else (s1, tf)
+        if best[0] > 0.0 or tf <= 0.0:
+            return best
+        # s <= 0 everywhere, concave: its maximum is where the jerk's component vanishes.
+        dca = self._derivative_coefficients[:, _A] @ axis
+        ca = self.coefficients[:, _A] @ axis
+
+        def ds(t: float) -> float:
+            return float(self._basis_rows(np.array([t]))[:, 0] @ dca)
+
+        d0, d1 = ds(0.0), ds(tf)
+        if d0 > 0.0 > d1:
+            t = float(brentq(ds, 0.0, tf, xtol=1e-14 * max(tf, 1.0), rtol=8.9e-16))
+            v = float(self._basis_rows(np.array([t]))[:, 0] @ ca)
+            if v > best[0]:
+                return v, t
+        return best
+
+    def _vertical_speed_candidates(self, up: FloatArray) -> list[float]:
+        """Times where v.up can peak: the ends and the one root of a.up, if any.
+
+        a.up = A z + B y (z = exp(-alpha t), y = exp(-alpha (tf - t)), y z = exp(-Q)) has at
+        most one zero, where A and B differ in sign: there exp(alpha (tf - 2t)) = -B/A
+        (closed form on the exponential basis; at small Q, where a.up is nearly affine, a
+        bracketed Brent root).
+        """
+        tf = self.duration_s
+        cands = [0.0, tf]
+        if tf <= 0.0:
+            return cands
+        ca = self.coefficients[:, _A] @ up
+        if self._basis == "exp":
+            a, b = float(ca[2]), float(ca[3])
+            alpha = self._alpha
+            if a != 0.0 and b != 0.0 and (a > 0.0) != (b > 0.0) and alpha > 0.0:
+                t = 0.5 * (tf - math.log(-b / a) / alpha)
+                if 0.0 < t < tf:
+                    cands.append(t)
+            return cands
+
+        def s(t: float) -> float:
+            return float(self._basis_rows(np.array([t]))[:, 0] @ ca)
+
+        s0, s1 = s(0.0), s(tf)
+        if (s0 > 0.0 > s1) or (s0 < 0.0 < s1):
+            cands.append(float(brentq(s, 0.0, tf, xtol=1e-14 * max(tf, 1.0), rtol=8.9e-16)))
+        return cands
+
+    def _vertical_speed_peak(self, axis: FloatArray, up: FloatArray) -> tuple[float, float]:
+        tc = np.array(self._vertical_speed_candidates(up))
+        w = self._eval(tc, self.coefficients)[:, _V] @ axis
+        k = int(np.argmax(w))
+        return float(w[k]), float(tc[k])
+
+    def max_climb_speed(self) -> tuple[float, float]:
+        """Peak velocity against gravity [m/s] (negative: always descending) and when [s].
+
+        Exact: v.up is stationary only where a.up = 0, which happens at most once
+        (see :meth:`_vertical_speed_candidates`).
+        """
+        up = self._up("max_climb_speed")
+        return self._vertical_speed_peak(up, up)
+
+    def max_descent_speed(self) -> tuple[float, float]:
+        """Peak velocity along gravity [m/s] (negative: always climbing) and when [s]."""
+        up = self._up("max_descent_speed")
+        return self._vertical_speed_peak(-up, up)
+
+    def max_horizontal_speed(self) -> tuple[float, float]:
+        """Peak speed across gravity [m/s] and when [s]: Theorem 4's quartic for the
+        horizontal projection of v (same form), plus bracketed roots polished by Brent."""
+        up = self._up("max_horizontal_speed")
+        proj = np.eye(3) - np.outer(up, up)
+        return self._peak(_V, self._quartic_candidates(proj), proj)
