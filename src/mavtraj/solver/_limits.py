@@ -196,8 +196,7 @@ class Limits:
             peak, when = getattr(trajectory, PEAK_METHODS[name])()
             what = PEAK_METHODS[name].removeprefix("max_").replace("_", " ")
             parts.append(
-                f"peak {what} {peak:.6g} {LIMIT_UNITS[name]} at t={when:.4g} s "
-                f"vs {name}={lim!r}"
+                f"peak {what} {peak:.6g} {LIMIT_UNITS[name]} at t={when:.4g} s vs {name}={lim!r}"
             )
         return "; ".join(parts)
 
@@ -208,4 +207,3 @@ def max_excess(items: list[tuple[str, float]], trajectory: Trajectory) -> float:
     for name, lim in items:
         e = max(e, getattr(trajectory, PEAK_METHODS[name])()[0] / lim - 1.0)
     return e
-

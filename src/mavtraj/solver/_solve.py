@@ -169,7 +169,12 @@ _ENVELOPE_FIELDS: tuple[str, ...] = (
     "max_up_acceleration_m_s2",
     "max_down_acceleration_m_s2",
 )
-_LIMIT_FIELDS: tuple[str, ...] = ("max_speed_m_s", "max_thrust_n", "max_tilt_deg", *_ENVELOPE_FIELDS)
+_LIMIT_FIELDS: tuple[str, ...] = (
+    "max_speed_m_s",
+    "max_thrust_n",
+    "max_tilt_deg",
+    *_ENVELOPE_FIELDS,
+)
 
 
 class Solution:
@@ -1145,8 +1150,7 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
         how = "stretched" if tf_b > tf else "shortened"
         message = (
             f"the optimal duration {tf!r} s breaks the limit {', '.join(broken)}; "
-            f"{how} to {tf_b!r} s"
-            + (f", where {', '.join(binding)} bind" if binding else "")
+            f"{how} to {tf_b!r} s" + (f", where {', '.join(binding)} bind" if binding else "")
         )
         tf = tf_b
     return Solution(
