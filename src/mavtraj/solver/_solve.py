@@ -1137,12 +1137,14 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
         def excess(tr: Trajectory) -> float:
             return max_excess(items, tr)
 
-        found = _cheapest_feasible(tf, plan, excess, downward=downward)
+        lower_bound, floor = _kinematic_bounds(case, items, problem.long_haul_tol_m)
+        found = _cheapest_feasible(
+            tf, plan, excess, downward=downward, lower_bound=lower_bound, floor=floor
+        )
         iterations += found[1]
         if found[0] is None:
-            return _infeasible(
-                problem, _infeasible_why(tf, plan, items, traj, limits), t_start, tf, method
-            )
+            why = _infeasible_why(case, problem, tf, plan, items, traj, limits)
+            return _infeasible(problem, why, t_start, tf, method)
         tf_b = found[0]
         traj, cost, kd, dm, dms = plan(tf_b)
         status = "limit_binding"
@@ -1172,18 +1174,27 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
 
 
 def _infeasible_why(
-    tf: float, plan: Any, items: list[tuple[str, float]], traj: Trajectory, limits: Limits
+    case: _Case,
+    problem: Problem,
+    tf: float,
+    plan: Any,
+    items: list[tuple[str, float]],
+    traj: Trajectory,
+    limits: Limits,
 ) -> str:
     """Which limit (alone) no duration meets, or that only their combination fails."""
     broken = limits.violations(traj)
     alone = []
     for name in broken:
         one = [(n, v) for n, v in items if n == name]
+        lb, floor = _kinematic_bounds(case, one, problem.long_haul_tol_m)
         found, _ = _cheapest_feasible(
             tf,
             plan,
             lambda tr, one=one: max_excess(one, tr),
             downward=name not in SPEED_LIMITS,
+            lower_bound=lb,
+            floor=floor,
         )
         if found is None:
             alone.append(name)
@@ -1205,8 +1216,98 @@ _SCAN_RATIO = 2.0**0.125
 _MAX_SHRINK = 2.0**20
 
 
+def _kinematic_bounds(
+    case: _Case, items: list[tuple[str, float]], tol_m: float
+) -> tuple[Any, float]:
+    """Necessary conditions any path meeting the boundary states in a duration t must meet.
+
+    Returns (lower_bound(t), floor): ``lower_bound(t)`` is a lower bound on the limit excess
+    of *every* path of duration t (so > 0 means no plan of that duration can respect the
+    limits; the solver's own plans included), and no duration below ``floor`` can. From the
+    mean-value theorem and Taylor's formula with integral remainder, per direction d:
+    ``d.dp / t`` is a mean velocity (speed limits); ``d.dv / t`` a mean acceleration,
+    ``d.(dp - v0 t) = int (t - s) d.a ds`` and ``d.(vf t - dp) = int s d.a ds`` bound
+    the acceleration limits (``|.| <= A t^2 / 2``). The thrust and tilt limits have none.
+    ``tol_m`` widens them for the long-haul approximation's boundary defect.
+    """
+    g = case.g
+    dp, dv, v0, vf = case.dp, case.dv, case.v0, case.vf
+    up: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    if any(g):
+        gm = max(abs(x) for x in g)
+        gs = (g[0] / gm, g[1] / gm, g[2] / gm)
+        n = math.sqrt(gs[0] ** 2 + gs[1] ** 2 + gs[2] ** 2)
+        up = (-gs[0] / n, -gs[1] / n, -gs[2] / n)
+
+    def split(x: Vec3) -> tuple[float, float, float]:
+        """(|x|, |x_horizontal|, x.up)"""
+        w = x[0] * up[0] + x[1] * up[1] + x[2] * up[2]
+        h2 = sum((x[i] - w * up[i]) ** 2 for i in range(3))
+        return math.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2), math.sqrt(h2), w
+
+    dpn, dph, dpu = split(dp)
+    dvn, dvh, dvu = split(dv)
+    v0n, v0h, v0u = split(v0)
+    vfn, vfh, vfu = split(vf)
+    # slack for rounding and for the long-haul approximation's boundary defect (m, m/s)
+    rel = 1e-9
+    slack_p = 2.0 * tol_m + rel * dpn
+    slack_v = 2.0 * tol_m + rel * (dvn + v0n + vfn)
+    floor = 0.0
+    vel_terms: list[tuple[float, float]] = []  # (numerator, limit): num / t <= limit
+    acc_terms: list[tuple[float, float]] = []  # (dv part, limit): |dv| / t <= limit
+    pos_terms: list[tuple[float, float, float]] = []  # (c0, c1, limit): c0 - c1 t <= L t^2/2
+    for name, lim in items:
+        if name == "max_speed_m_s":
+            vel_terms.append((dpn, lim))
+        elif name == "max_horizontal_speed_m_s":
+            vel_terms.append((dph, lim))
+        elif name == "max_climb_speed_m_s":
+            vel_terms.append((dpu, lim))
+        elif name == "max_descent_speed_m_s":
+            vel_terms.append((-dpu, lim))
+        elif name == "max_horizontal_acceleration_m_s2":
+            acc_terms.append((dvh, lim))
+            # |dp_h - v t| >= |dp_h| - |v_h| t (for the start and the goal velocity)
+            pos_terms.append((dph, v0h, lim))
+            pos_terms.append((dph, vfh, lim))
+        elif name == "max_up_acceleration_m_s2":
+            acc_terms.append((dvu, lim))
+            pos_terms.append((dpu, v0u, lim))  # dp_u - v0_u t <= A t^2/2
+            pos_terms.append((-dpu, -vfu, lim))  # vf_u t - dp_u <= A t^2/2
+        elif name == "max_down_acceleration_m_s2":
+            acc_terms.append((-dvu, lim))
+            pos_terms.append((-dpu, -v0u, lim))
+            pos_terms.append((dpu, vfu, lim))
+    for num, lim in vel_terms:
+        if num > slack_p:
+            floor = max(floor, (num - slack_p) / lim)
+    for num, lim in acc_terms:
+        if num > slack_v:
+            floor = max(floor, (num - slack_v) / lim)
+    floor *= 1.0 - 1e-6
+
+    def lower_bound(t: float) -> float:
+        e = -math.inf
+        for num, lim in vel_terms:
+            e = max(e, (num - slack_p) / (lim * t) - 1.0)
+        for num, lim in acc_terms:
+            e = max(e, (num - slack_v) / (lim * t) - 1.0)
+        for c0, c1, lim in pos_terms:
+            e = max(e, (c0 - c1 * t - slack_p - slack_v * t) / (0.5 * lim * t * t) - 1.0)
+        return e
+
+    return lower_bound, floor
+
+
 def _cheapest_feasible(
-    tf_opt: float, plan: Any, excess: Any, *, downward: bool
+    tf_opt: float,
+    plan: Any,
+    excess: Any,
+    *,
+    downward: bool,
+    lower_bound: Any = None,
+    floor: float = 0.0,
 ) -> tuple[float | None, int]:
     """The cheapest duration whose plan respects the limits, near the infeasible optimum.
 
@@ -1217,26 +1318,43 @@ def _cheapest_feasible(
     feasible duration; the feasible set of a thrust limit can be a window below tf_opt.
     """
     n = 0
+    plans: dict[float, tuple[Trajectory, float]] = {}
+    excesses: dict[float, float] = {}
+
+    def planned(t: float) -> tuple[Trajectory, float]:
+        nonlocal n
+        got = plans.get(t)
+        if got is None:
+            n += 1
+            tr, c = plan(t)[:2]
+            got = plans[t] = (tr, c)
+        return got
 
     def ex(t: float) -> float:
-        nonlocal n
-        n += 1
+        got = excesses.get(t)
+        if got is not None:
+            return got
+        if lower_bound is not None:
+            lb = float(lower_bound(t))
+            if lb > 0.0:  # no path of this duration can respect the limits
+                excesses[t] = lb
+                return lb
         try:
-            return float(excess(plan(t)[0]))
+            e = float(excess(planned(t)[0]))
         except InvalidInputError:  # a forced long-haul plan where it does not apply
-            return math.inf
+            e = math.inf
+        excesses[t] = e
+        return e
 
     def cost(t: float) -> float:
-        nonlocal n
-        n += 1
-        return float(plan(t)[1])
+        return float(planned(t)[1])
 
     cands: list[float] = []
     for step, limit in ((_SCAN_RATIO, _MAX_STRETCH), (1.0 / _SCAN_RATIO, 1.0 / _MAX_SHRINK)):
         if step < 1.0 and not downward:
             continue
         prev, t = tf_opt, tf_opt * step
-        while (t <= tf_opt * limit) if step > 1.0 else (t >= tf_opt * limit):
+        while (t <= tf_opt * limit) if step > 1.0 else (t >= max(tf_opt * limit, floor)):
             if ex(t) <= 0.0:
                 lo, hi = (prev, t) if prev < t else (t, prev)
                 b = brentq(ex, lo, hi, xtol=_TF_RTOL * lo, rtol=4 * np.finfo(float).eps)

@@ -30,6 +30,26 @@ if TYPE_CHECKING:
 
 __all__ = ["Trajectory", "TrajectorySample"]
 
+
+def _cached(
+    fn: Callable[[Trajectory], tuple[float, float]],
+) -> Callable[[Trajectory], tuple[float, float]]:
+    """Memoise a peak on the (immutable) trajectory: limit checks, messages and summaries
+    ask for the same peaks several times."""
+    name = fn.__name__
+
+    def wrapper(self: Trajectory) -> tuple[float, float]:
+        got = self._peaks.get(name)
+        if got is None:
+            got = self._peaks[name] = fn(self)
+        return got
+
+    wrapper.__name__ = name
+    wrapper.__qualname__ = fn.__qualname__
+    wrapper.__doc__ = fn.__doc__
+    return wrapper
+
+
 FloatArray = NDArray[np.float64]
 Basis = Literal["exp", "poly"]
 
@@ -64,6 +84,8 @@ class Trajectory:
         "_coef",
         "_coef_builder",
         "_dcoef",
+        "_peaks",
+        "_upv",
         "cost",
         "drag_kg_s",
         "duration_s",
@@ -90,6 +112,8 @@ class Trajectory:
         self._coef_builder = coef_builder  # callable -> (K, 12) array; built on first use
         self._coef: FloatArray | None = None
         self._dcoef: FloatArray | None = None
+        self._peaks: dict[str, tuple[float, float]] = {}
+        self._upv: FloatArray | None = None
         self._alpha = alpha
         self.duration_s = duration_s
         self.drag_kg_s = drag_kg_s
@@ -215,10 +239,7 @@ class Trajectory:
         if proj is not None:
             dc = dc @ proj
 
-        def f(tt: float) -> float:
-            b = self._basis_matrix(np.array([tt]))
-            return float(((b @ c) * (b @ dc)).sum())
-
+        f = self._scalar_dot(c, dc)
         grid = np.linspace(0.0, tf, _PEAK_GRID + 1)
         b = self._basis_matrix(grid)
         x = b @ c
@@ -243,6 +264,44 @@ class Trajectory:
         vals = np.linalg.norm(self._basis_matrix(tc) @ c, axis=1)
         k = int(np.argmax(vals))
         return float(vals[k]), float(tc[k])
+
+    def _scalar_dot(self, c: FloatArray, dc: FloatArray) -> Callable[[float], float]:
+        """t -> X(t) . Y(t) for coefficient columns c, dc (K x n), in plain floats (a root
+        finder calls it a few dozen times: no per-call arrays)."""
+        tf = self.duration_s
+        if self._basis == "exp":
+            a = self._alpha
+            cr = [tuple(float(x) for x in row) for row in c]
+            dr = [tuple(float(x) for x in row) for row in dc]
+            n = c.shape[1]
+            exp = math.exp
+
+            def f_exp(t: float) -> float:
+                z = exp(-a * t)
+                y = exp(a * (t - tf))
+                acc = 0.0
+                for i in range(n):
+                    x = cr[0][i] + cr[1][i] * t + cr[2][i] * z + cr[3][i] * y
+                    d = dr[0][i] + dr[1][i] * t + dr[2][i] * z + dr[3][i] * y
+                    acc += x * d
+                return acc
+
+            return f_exp
+        # poly basis in s = t / tf: the product is one polynomial (ascending coefficients)
+        prod = np.zeros(2 * c.shape[0] - 1)
+        for i in range(c.shape[1]):
+            prod += np.convolve(c[:, i], dc[:, i])
+        coefs = [float(x) for x in prod[::-1]]
+        inv = 1.0 / tf if tf > 0.0 else 0.0
+
+        def f_poly(t: float) -> float:
+            x = t * inv
+            acc = 0.0
+            for k in coefs:
+                acc = acc * x + k
+            return acc
+
+        return f_poly
 
     def _quartic_candidates(self, proj: FloatArray | None = None) -> FloatArray | None:
         """Theorem 4: interior stationary points of |v|^2 from a quartic in y = exp(-alpha(tf-t)).
@@ -272,10 +331,12 @@ class Trajectory:
         out: FloatArray = tf + np.log(real) / a
         return out
 
+    @_cached
     def max_speed(self) -> tuple[float, float]:
         """Peak speed [m/s] on [0, duration] and when [s] (Theorem 4, with a robust fallback)."""
         return self._peak(_V, self._quartic_candidates())
 
+    @_cached
     def max_thrust(self) -> tuple[float, float]:
         """Peak thrust magnitude [N] on [0, duration] and when [s].
 
@@ -295,6 +356,7 @@ class Trajectory:
         ends = self._eval(np.array([0.0, self.duration_s]), self.coefficients)[:, _T]
         return ends[0], ends[1]
 
+    @_cached
     def max_tilt(self) -> tuple[float, float]:
         """Peak angle [deg] between the thrust and "up" (-gravity), and when [s].
 
@@ -333,6 +395,7 @@ class Trajectory:
         y = y0 + s * (1.0 - y0)
         return min(max(tf + math.log(y) / a, 0.0), tf)
 
+    @_cached
     def max_acceleration(self) -> tuple[float, float]:
         """Peak |dv/dt| [m/s^2] on [0, duration] and when [s]."""
         return self._peak(_A)
@@ -340,12 +403,15 @@ class Trajectory:
     # -- the autopilots' envelope: horizontal / vertical (along gravity) -------------------
     def _up(self, what: str) -> FloatArray:
         """The unit vector against gravity; an input error naming ``what`` if g is zero."""
+        if self._upv is not None:
+            return self._upv
         g = np.asarray(self.vehicle.gravity_m_s2, dtype=np.float64)
         gmax = float(np.abs(g).max())
         if gmax == 0.0:
             raise InvalidInputError(f"{what} needs gravity to define 'up': gravity_m_s2 is zero")
         g = g / gmax  # scaled first, so that a tiny (even subnormal) gravity still has a norm
         up: FloatArray = -g / float(np.linalg.norm(g))
+        self._upv = up
         return up
 
     def _accel_ends(self) -> tuple[FloatArray, FloatArray]:
@@ -357,6 +423,7 @@ class Trajectory:
         ends = self._eval(np.array([0.0, self.duration_s]), self.coefficients)[:, _A]
         return ends[0], ends[1]
 
+    @_cached
     def max_horizontal_acceleration(self) -> tuple[float, float]:
         """Peak |dv/dt| across gravity [m/s^2] and when [s]: exact, at an end point.
 
@@ -371,6 +438,7 @@ class Trajectory:
         h1 = float(np.linalg.norm(a1 - (a1 @ up) * up))
         return (h0, 0.0) if h0 >= h1 else (h1, self.duration_s)
 
+    @_cached
     def max_up_acceleration(self) -> tuple[float, float]:
         """Peak dv/dt against gravity [m/s^2] (negative: never accelerating up) and when [s].
 
@@ -380,6 +448,7 @@ class Trajectory:
         """
         return self._vertical_accel_peak(self._up("max_up_acceleration"))
 
+    @_cached
     def max_down_acceleration(self) -> tuple[float, float]:
         """Peak dv/dt along gravity [m/s^2] (kinematic: free fall would be |g|) and when [s];
         exact as :meth:`max_up_acceleration`."""
@@ -393,16 +462,13 @@ class Trajectory:
         if best[0] > 0.0 or tf <= 0.0:
             return best
         # s <= 0 everywhere, concave: its maximum is where the jerk's component vanishes.
-        dca = self._derivative_coefficients[:, _A] @ axis
-        ca = self.coefficients[:, _A] @ axis
-
-        def ds(t: float) -> float:
-            return float(self._basis_rows(np.array([t]))[:, 0] @ dca)
-
+        one = np.ones((self.coefficients.shape[0], 1))
+        dca = (self._derivative_coefficients[:, _A] @ axis)[:, None]
+        ds = self._scalar_dot(dca, one)
         d0, d1 = ds(0.0), ds(tf)
         if d0 > 0.0 > d1:
             t = float(brentq(ds, 0.0, tf, xtol=1e-14 * max(tf, 1.0), rtol=8.9e-16))
-            v = float(self._basis_rows(np.array([t]))[:, 0] @ ca)
+            v = float(self._eval(np.array([t]), self.coefficients)[0, _A] @ axis)
             if v > best[0]:
                 return v, t
         return best
@@ -429,9 +495,7 @@ class Trajectory:
                     cands.append(t)
             return cands
 
-        def s(t: float) -> float:
-            return float(self._basis_rows(np.array([t]))[:, 0] @ ca)
-
+        s = self._scalar_dot(ca[:, None], np.ones((ca.shape[0], 1)))
         s0, s1 = s(0.0), s(tf)
         if (s0 > 0.0 > s1) or (s0 < 0.0 < s1):
             cands.append(float(brentq(s, 0.0, tf, xtol=1e-14 * max(tf, 1.0), rtol=8.9e-16)))
@@ -443,6 +507,7 @@ class Trajectory:
         k = int(np.argmax(w))
         return float(w[k]), float(tc[k])
 
+    @_cached
     def max_climb_speed(self) -> tuple[float, float]:
         """Peak velocity against gravity [m/s] (negative: always descending) and when [s].
 
@@ -452,11 +517,13 @@ class Trajectory:
         up = self._up("max_climb_speed")
         return self._vertical_speed_peak(up, up)
 
+    @_cached
     def max_descent_speed(self) -> tuple[float, float]:
         """Peak velocity along gravity [m/s] (negative: always climbing) and when [s]."""
         up = self._up("max_descent_speed")
         return self._vertical_speed_peak(-up, up)
 
+    @_cached
     def max_horizontal_speed(self) -> tuple[float, float]:
         """Peak speed across gravity [m/s] and when [s]: Theorem 4's quartic for the
         horizontal projection of v (same form), plus bracketed roots polished by Brent."""
