@@ -79,6 +79,11 @@ def add_parser(sub: Any) -> None:
         metavar="DEG",
         help="limit on the thrust's angle from vertical [deg] (default: profile)",
     )
+    # The autopilots' envelope (vertical = along gravity, whatever --frame): PX4
+    # MPC_XY_VEL_MAX, MPC_Z_VEL_MAX_UP/DN, MPC_ACC_HOR_MAX, MPC_ACC_UP_MAX/DOWN_MAX;
+    # ArduCopter WPNAV_SPEED, WPNAV_SPEED_UP/DN, WPNAV_ACCEL, WPNAV_ACCEL_Z (in cm).
+    for flag, unit, what in _ENVELOPE_FLAGS:
+        p.add_argument(flag, type=float, metavar=unit.split()[0], help=f"{what} [{unit}]")
     p.add_argument("--no-limits", action="store_true", help="ignore the profile's limits")
     p.add_argument("--method", choices=("auto", "exact", "long_haul"), default="auto")
     p.add_argument("--problem", metavar="FILE.json", help="replay a problem dumped by --json")
@@ -91,6 +96,35 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--pareto-csv", metavar="FILE.csv", help="write the sweep as CSV")
     p.add_argument("--pareto-plot", metavar="FILE.png", help="plot effort against flight time")
     p.set_defaults(func=run)
+
+
+#: (flag, unit, help) of the envelope limits; the Problem field is the flag's name + unit.
+_ENVELOPE_FLAGS = (
+    ("--max-horizontal-speed", "m/s", "peak speed across gravity"),
+    ("--max-climb-speed", "m/s", "peak speed against gravity"),
+    ("--max-descent-speed", "m/s", "peak speed along gravity"),
+    ("--max-horizontal-accel", "m/s^2", "peak kinematic acceleration across gravity"),
+    ("--max-up-accel", "m/s^2", "peak kinematic acceleration against gravity"),
+    ("--max-down-accel", "m/s^2", "peak kinematic acceleration along gravity"),
+)
+_ENVELOPE_KEYS = {
+    "max_horizontal_speed": "max_horizontal_speed_m_s",
+    "max_climb_speed": "max_climb_speed_m_s",
+    "max_descent_speed": "max_descent_speed_m_s",
+    "max_horizontal_accel": "max_horizontal_acceleration_m_s2",
+    "max_up_accel": "max_up_acceleration_m_s2",
+    "max_down_accel": "max_down_acceleration_m_s2",
+}
+
+
+def _envelope(args: argparse.Namespace) -> dict[str, float]:
+    """The envelope limits given as flags, as Problem fields (validated by the solver)."""
+    out = {}
+    for attr, key in _ENVELOPE_KEYS.items():
+        v = getattr(args, attr, None)
+        if v is not None:
+            out[key] = v
+    return out
 
 
 def _profile(args: argparse.Namespace) -> VehicleProfile:
@@ -149,6 +183,7 @@ def _problem(args: argparse.Namespace) -> tuple[Problem, VehicleProfile | None]:
             prof.max_thrust_n,
             args.method,
             max_tilt_deg=prof.max_tilt_deg,
+            **_envelope(args),
         ),
         prof,
     )
@@ -162,6 +197,7 @@ def _pareto(args: argparse.Namespace, problem: Problem) -> list[dict[str, Any]]:
         raise InvalidInputError(f"--pareto needs at least 2 points, got {args.pareto}")
     rows = []
     v = problem.vehicle
+    env = problem.limits.merged(max_speed_m_s=None, max_thrust_n=None, max_tilt_deg=None)
     for ci in np.geomspace(lo, hi, args.pareto):
         veh = Vehicle(v.mass_kg, v.drag_kg_s, float(ci), v.gravity_m_s2, v.wind_m_s, v.aero)
         sol = solve(
@@ -172,6 +208,7 @@ def _pareto(args: argparse.Namespace, problem: Problem) -> list[dict[str, Any]]:
             max_speed_m_s=problem.max_speed_m_s,
             max_thrust_n=problem.max_thrust_n,
             max_tilt_deg=problem.max_tilt_deg,
+            limits=None if env.is_empty() else env,
             method=problem.method,
         )
         rows.append(
@@ -249,6 +286,18 @@ def _report(args: argparse.Namespace, sol: Solution, prof: VehicleProfile | None
             print(f"peak acceleration: {out['max_acceleration_m_s2']:.4f} m/s^2")
             if "max_tilt_deg" in out:
                 print(f"peak tilt:         {out['max_tilt_deg']:.2f} deg from vertical")
+                print(
+                    f"peak horizontal:   {out['max_horizontal_speed_m_s']:.4f} m/s, "
+                    f"{out['max_horizontal_acceleration_m_s2']:.4f} m/s^2"
+                )
+                print(
+                    f"peak vertical:     climb {out['max_climb_speed_m_s']:.4f} m/s, descent "
+                    f"{out['max_descent_speed_m_s']:.4f} m/s; up "
+                    f"{out['max_up_acceleration_m_s2']:.4f} m/s^2, down "
+                    f"{out['max_down_acceleration_m_s2']:.4f} m/s^2"
+                )
+            if sol.binding_limits:
+                print(f"binding limits:    {', '.join(sol.binding_limits)}")
             if sol.method == "long_haul":
                 print(f"boundary defect:   {sol.boundary_defect_m:.3e} m")
             if "plot" in out:

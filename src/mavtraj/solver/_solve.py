@@ -1239,7 +1239,7 @@ def _kinematic_bounds(
         n = math.sqrt(gs[0] ** 2 + gs[1] ** 2 + gs[2] ** 2)
         up = (-gs[0] / n, -gs[1] / n, -gs[2] / n)
 
-    def split(x: Vec3) -> tuple[float, float, float]:
+    def split(x: tuple[float, ...]) -> tuple[float, float, float]:
         """(|x|, |x_horizontal|, x.up)"""
         w = x[0] * up[0] + x[1] * up[1] + x[2] * up[2]
         h2 = sum((x[i] - w * up[i]) ** 2 for i in range(3))
