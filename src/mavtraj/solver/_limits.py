@@ -39,7 +39,15 @@ from mavtraj.solver._types import finite_float
 if TYPE_CHECKING:
     from mavtraj.solver._trajectory import Trajectory
 
-__all__ = ["LIMIT_NAMES", "LIMIT_UNITS", "NEEDS_GRAVITY", "PEAK_METHODS", "Limits"]
+__all__ = [
+    "LIMIT_NAMES",
+    "LIMIT_UNITS",
+    "NEEDS_GRAVITY",
+    "PEAK_METHODS",
+    "Limits",
+    "max_excess",
+    "search_excess",
+]
 
 #: Each limit's field name -> the Trajectory method returning its peak as (value, time_s).
 PEAK_METHODS: dict[str, str] = {
@@ -173,19 +181,11 @@ class Limits:
 
     def violations(self, trajectory: Trajectory, rtol: float = 0.0) -> list[str]:
         """Names of the limits the trajectory breaks by more than ``rtol`` (relative)."""
-        out = []
-        for name, lim in self.items():
-            if getattr(trajectory, PEAK_METHODS[name])()[0] > lim * (1.0 + rtol):
-                out.append(name)
-        return out
+        return [n for n, lim in self.items() if _above(trajectory, n, lim * (1.0 + rtol))]
 
     def active(self, trajectory: Trajectory, rtol: float = 1e-7) -> list[str]:
         """Names of the limits the trajectory meets within ``rtol`` of the bound (binding)."""
-        out = []
-        for name, lim in self.items():
-            if getattr(trajectory, PEAK_METHODS[name])()[0] >= lim * (1.0 - rtol):
-                out.append(name)
-        return out
+        return [n for n, lim in self.items() if _above(trajectory, n, lim * (1.0 - rtol), True)]
 
     def describe(self, trajectory: Trajectory, names: list[str] | None = None) -> str:
         """'peak climb speed 4.2 m/s vs max_climb_speed_m_s=3.0; ...' for ``names`` (all set)."""
@@ -207,3 +207,40 @@ def max_excess(items: list[tuple[str, float]], trajectory: Trajectory) -> float:
     for name, lim in items:
         e = max(e, getattr(trajectory, PEAK_METHODS[name])()[0] / lim - 1.0)
     return e
+
+
+def search_excess(items: list[tuple[str, float]], trajectory: Trajectory) -> float:
+    """A stand-in for :func:`max_excess` with the same sign everywhere, for root finding.
+
+    A speed-type limit whose cheap upper bound (``Trajectory.speed_upper_bounds``) is
+    already below the limit contributes that (negative) bound instead of its exact peak;
+    every positive contribution is exact. So the result is <= 0 exactly where every limit
+    holds, and it equals the exact excess wherever it is positive or where no bound helps:
+    its zero crossings are those of :func:`max_excess`.
+    """
+    e = -math.inf
+    bounds: dict[str, float] | None = None
+    have_bounds = True
+    for name, lim in items:
+        if have_bounds and name in SPEED_LIMITS:
+            if bounds is None:
+                bounds = trajectory.speed_upper_bounds()
+                have_bounds = bounds is not None
+            if bounds is not None:
+                b = bounds[name] / lim - 1.0
+                if b < 0.0:
+                    e = max(e, b)
+                    continue
+        e = max(e, getattr(trajectory, PEAK_METHODS[name])()[0] / lim - 1.0)
+    return e
+
+
+def _above(trajectory: Trajectory, name: str, level: float, inclusive: bool = False) -> bool:
+    """Whether the exact peak of ``name`` exceeds ``level`` (reaches it, if ``inclusive``);
+    a cheap upper bound below the level answers without the exact peak."""
+    if name in SPEED_LIMITS:
+        bounds = trajectory.speed_upper_bounds()
+        if bounds is not None and bounds[name] < level:
+            return False
+    peak = getattr(trajectory, PEAK_METHODS[name])()[0]
+    return bool(peak >= level) if inclusive else bool(peak > level)

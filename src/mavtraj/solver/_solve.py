@@ -18,7 +18,7 @@ from scipy.optimize import brentq, minimize_scalar
 from mavtraj.errors import InvalidInputError
 from mavtraj.solver import _kernel
 from mavtraj.solver._kernel import ExactAxes, exact_axes, exact_hamiltonian_dt
-from mavtraj.solver._limits import LIMIT_UNITS, SPEED_LIMITS, Limits, max_excess
+from mavtraj.solver._limits import LIMIT_UNITS, SPEED_LIMITS, Limits, search_excess
 from mavtraj.solver._trajectory import FloatArray, Trajectory
 from mavtraj.solver._types import AeroDrag, BoundaryState, Vec3, Vehicle, finite_float
 
@@ -445,23 +445,29 @@ class _ExactBuilder:
                 break
             n += 1
         n += 2
-        c = np.zeros((n, 12))
-        u = (tf * ax.f1q * lam1 + math.exp(-q) * lam2) / m
-        v = v0a.copy()
-        p = p0a.copy()
-        kick = tf * lam1 / m
+        # In plain floats (3-vectors: the interpreter beats numpy's per-call overhead); the
+        # same operations in the same order as elementwise numpy, so the same bits.
+        tfq = tf * ax.f1q
+        e = math.exp(-q)
+        l1, l2 = ax.lam1, ax.lam2
+        u = [(tfq * l1[i] + e * l2[i]) / m for i in range(3)]
+        v = list(self.v0)
+        p = list(self.p0)
+        kick = [tf * l1[i] / m for i in range(3)]
+        rows = []
         for k in range(n):
-            c[k, 0:3] = p
-            c[k, 3:6] = v
-            c[k, 9:12] = u
+            rows.append([*p, *v, 0.0, 0.0, 0.0, *u])
+            k1 = k + 1
+            kk = kick if k == 0 else (0.0, 0.0, 0.0)
             p, v, u = (
-                tf * v / (k + 1),
-                (tf * u / m - q * v) / (k + 1),
-                (q * u - (kick if k == 0 else 0.0)) / (k + 1),
+                [tf * v[i] / k1 for i in range(3)],
+                [(tf * u[i] / m - q * v[i]) / k1 for i in range(3)],
+                [(q * u[i] - kk[i]) / k1 for i in range(3)],
             )
+        c = np.array(rows)
         # acceleration dv/dt = (1/tf) dV/ds; thrust T = u - m g
-        kk = np.arange(1, n, dtype=np.float64)[:, None]
-        c[:-1, 6:9] = kk * c[1:, 3:6] / tf
+        kk_col = np.arange(1, n, dtype=np.float64)[:, None]
+        c[:-1, 6:9] = kk_col * c[1:, 3:6] / tf
         c[0, 9:12] -= m * gea
         return c
 
@@ -1121,7 +1127,7 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
     status: Status = "ok"
     message = ""
     binding: tuple[str, ...] = ()
-    if items and max_excess(items, traj) > 0.0:
+    if items and search_excess(items, traj) > 0.0:  # (the sign of max_excess, cheaper)
         broken = limits.violations(traj)
         if problem.duration_s is not None:
             return _infeasible(
@@ -1134,8 +1140,12 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
             )
         downward = any(name not in SPEED_LIMITS for name, _ in items)
 
+        # cheap first: the end-point limits (accelerations, thrust, tilt), then speeds, whose
+        # exact peaks are needed only where their cheap bounds do not clear them
+        order = sorted(items, key=lambda it: it[0] in SPEED_LIMITS)
+
         def excess(tr: Trajectory) -> float:
-            return max_excess(items, tr)
+            return search_excess(order, tr)
 
         lower_bound, floor = _kinematic_bounds(case, items, problem.long_haul_tol_m)
         found = _cheapest_feasible(
@@ -1191,7 +1201,7 @@ def _infeasible_why(
         found, _ = _cheapest_feasible(
             tf,
             plan,
-            lambda tr, one=one: max_excess(one, tr),
+            lambda tr, one=one: search_excess(one, tr),
             downward=name not in SPEED_LIMITS,
             lower_bound=lb,
             floor=floor,

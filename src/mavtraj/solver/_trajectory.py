@@ -423,6 +423,53 @@ class Trajectory:
         ends = self._eval(np.array([0.0, self.duration_s]), self.coefficients)[:, _A]
         return ends[0], ends[1]
 
+    def speed_upper_bounds(self) -> dict[str, float] | None:
+        """Cheap upper bounds on the peak speed, horizontal, climb and descent speed (keyed by
+        the limit names), or None where they are not available (long-haul plans).
+
+        With a'' = alpha^2 a, a(t) = a0 s(tf - t) + a1 s(t), s(x) = sinh(alpha x)/sinh(Q)
+        (x/tf at kd = 0), so v(t) = v0 + a0 I1(t) + a1 I2(t) with I1, I2 the integrals of
+        s(tf - t) and s(t). The curve (I1, I2)(t) rises monotonically in both coordinates
+        and is convex (its tangent turns one way), so it lies inside the polygon of its
+        tangents at a few times (each vertex within the box between neighbouring points).
+        |v|, |P v| and v.up are convex in (I1, I2): at most their largest value at the
+        polygon's vertices. Only the end accelerations are needed, no coefficients: a limit
+        search uses these to skip the exact peak of a limit that is clearly met.
+        """
+        ends_fn = getattr(self._coef_builder, "accel_ends", None)
+        if ends_fn is None or self._coef is not None:
+            return None
+        a0, a1 = ends_fn()
+        v0 = self.start.velocity_m_s
+        tf = self.duration_s
+        if tf <= 0.0:
+            return None
+        pts = _tangent_polygon(self._alpha, tf)
+        corners = [
+            (
+                v0[0] + a0[0] * i1 + a1[0] * i2,
+                v0[1] + a0[1] * i1 + a1[1] * i2,
+                v0[2] + a0[2] * i1 + a1[2] * i2,
+            )
+            for i1, i2 in pts
+        ]
+        speed = max(math.sqrt(c[0] ** 2 + c[1] ** 2 + c[2] ** 2) for c in corners)
+        # rounding: the polygon's vertices carry relative errors of a few ulps
+        slack = 1e-12 * (speed + 1e-300)
+        out = {"max_speed_m_s": speed * (1.0 + 1e-12) + slack}
+        if any(self.vehicle.gravity_m_s2):
+            up = self._up("speed bounds")
+            ux, uy, uz = float(up[0]), float(up[1]), float(up[2])
+            ws = [c[0] * ux + c[1] * uy + c[2] * uz for c in corners]
+            hs = [
+                math.sqrt((c[0] - w * ux) ** 2 + (c[1] - w * uy) ** 2 + (c[2] - w * uz) ** 2)
+                for c, w in zip(corners, ws, strict=True)
+            ]
+            out["max_horizontal_speed_m_s"] = max(hs) * (1.0 + 1e-12) + slack
+            out["max_climb_speed_m_s"] = max(ws) + slack
+            out["max_descent_speed_m_s"] = -min(ws) + slack
+        return out
+
     @_cached
     def max_horizontal_acceleration(self) -> tuple[float, float]:
         """Peak |dv/dt| across gravity [m/s^2] and when [s]: exact, at an end point.
@@ -530,3 +577,61 @@ class Trajectory:
         up = self._up("max_horizontal_speed")
         proj = np.eye(3) - np.outer(up, up)
         return self._peak(_V, self._quartic_candidates(proj), proj)
+
+
+#: Tangent points of the speed-bound polygon (see Trajectory.speed_upper_bounds).
+_BOUND_POINTS = 4
+
+
+def _tangent_polygon(alpha: float, tf: float) -> list[tuple[float, float]]:
+    """Vertices (I1, I2) of a polygon around the curve t -> (I1(t), I2(t)) on [0, tf].
+
+    s(x) = sinh(alpha x)/sinh(Q) = exp(alpha x - Q) E(2 alpha x)/E(2Q) with E(x) = -expm1(-x)
+    (no overflow, no cancellation for any Q > 0); with u = alpha t/2, w = Q - u:
+    I1(t) = E(2w) E(2u) / (alpha E(2Q)), I2(t) = exp(2u - Q) E(2u)^2 / (alpha E(2Q)).
+    At alpha = 0: s(x) = x/tf, I1 = t - t^2/(2 tf), I2 = t^2/(2 tf).
+    """
+    q = alpha * tf
+    n = _BOUND_POINTS
+    ts = [tf * k / n for k in range(n + 1)]
+    p: list[tuple[float, float]] = []
+    d: list[tuple[float, float]] = []
+    if q < 1e-300 or alpha == 0.0:
+        for t in ts:
+            p.append((t - t * t / (2.0 * tf), t * t / (2.0 * tf)))
+            d.append(((tf - t) / tf, t / tf))
+    else:
+        e2q = -math.expm1(-2.0 * q)
+
+        def sig(x: float) -> float:
+            return math.exp(alpha * x - q) * -math.expm1(-2.0 * alpha * x) / e2q
+
+        for t in ts:
+            u = 0.5 * alpha * t
+            w = q - u
+            e2u = -math.expm1(-2.0 * u)
+            p.append(
+                (
+                    -math.expm1(-2.0 * w) * e2u / (alpha * e2q),
+                    math.exp(2.0 * u - q) * e2u * e2u / (alpha * e2q),
+                )
+            )
+            d.append((sig(tf - t), sig(t)))
+    out = [p[0]]
+    for k in range(n):
+        (x0, y0), (x1, y1) = p[k], p[k + 1]
+        (dx0, dy0), (dx1, dy1) = d[k], d[k + 1]
+        det = dx0 * dy1 - dy0 * dx1
+        vertex = None
+        if det > 0.0:
+            sk = ((x1 - x0) * dy1 - (y1 - y0) * dx1) / det
+            vx, vy = x0 + sk * dx0, y0 + sk * dy0
+            # the tangents meet inside the box between the points (monotone convex arc)
+            if min(x0, x1) <= vx <= max(x0, x1) and min(y0, y1) <= vy <= max(y0, y1):
+                vertex = (vx, vy)
+        if vertex is not None:
+            out.append(vertex)
+        else:  # the box's two other corners bound the arc too
+            out.extend(((x1, y0), (x0, y1)))
+        out.append(p[k + 1])
+    return out
