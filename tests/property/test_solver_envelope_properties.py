@@ -313,3 +313,28 @@ def test_drone_scale_autopilot_envelope_is_cheapest_feasible(pb: dict, scale: fl
         assert sol.binding_limits
         grid = _grid(pb, sol.duration_s, limits, n=41)
         assert all(j >= sol.cost * (1 - 1e-9) for _, j in grid), (sol.duration_s, sol.cost)
+
+
+@PROFILE
+@given(pb=problems(windy=True), fracs=st.lists(st.floats(0.5, 1.5), min_size=4, max_size=4))
+def test_speed_upper_bounds_bound_and_search_excess_keeps_the_sign(
+    pb: dict, fracs: list[float]
+) -> None:
+    # the cheap bounds the limit search uses to skip exact peaks are upper bounds, and the
+    # search's excess is positive exactly where the exact excess is
+    from mavtraj.solver._limits import max_excess, search_excess
+
+    sol = _solve(pb, duration_s=pb["tf"], method="exact")
+    tr = sol.trajectory
+    names = ["max_speed_m_s"] + (list(NEW[:3]) if any(pb["g"]) else [])
+    bounds = tr.speed_upper_bounds()
+    assert bounds is not None
+    exact = {n: getattr(tr, PEAK[n])()[0] for n in names}
+    for n in names:
+        assert bounds[n] >= exact[n] - 1e-12 * max(1.0, abs(exact[n])), (n, bounds[n], exact[n])
+    items = [(n, max(f * abs(exact[n]), 1e-6)) for n, f in zip(names, fracs, strict=False)]
+    fresh = _solve(pb, duration_s=pb["tf"], method="exact").trajectory  # no cached peaks
+    se, me = search_excess(items, fresh), max_excess(items, tr)
+    assert (se > 0.0) == (me > 0.0), (se, me)
+    if se > 0.0:
+        assert se == pytest.approx(me, rel=1e-12)
