@@ -87,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     import ruckig
     import scipy
 
-    from mavtraj.solver import BoundaryState, Vehicle, solve, solve_many
+    from mavtraj.solver import BoundaryState, Limits, Vehicle, solve, solve_many
     from tests._reference.transcription import solve_transcription
 
     rng = np.random.default_rng(20261213)
@@ -126,6 +126,29 @@ def main(argv: list[str] | None = None) -> int:
     def free(k: int) -> object:
         return solve(bs[k][0], bs[k][1], veh)
 
+    # The envelope (issue 8): ruckig's own limits as horizontal / vertical ones (ruckig's are
+    # per axis: |vx|, |vy| <= 8, |vz| <= 5 m/s; |ax|, |ay| <= 6, |az| <= 4 m/s^2); on these
+    # flights they bind on every problem. "loose": ten times wider, never binding (the cost
+    # of checking the optimum against them).
+    env = Limits(
+        max_horizontal_speed_m_s=8.0,
+        max_climb_speed_m_s=5.0,
+        max_descent_speed_m_s=5.0,
+        max_horizontal_acceleration_m_s2=6.0,
+        max_up_acceleration_m_s2=4.0,
+        max_down_acceleration_m_s2=4.0,
+    )
+    loose = Limits(**{k: 10.0 * v for k, v in env.items()})
+
+    def free_env(k: int) -> object:
+        return solve(bs[k][0], bs[k][1], veh, limits=env)
+
+    def free_loose(k: int) -> object:
+        return solve(bs[k][0], bs[k][1], veh, limits=loose)
+
+    statuses = [free_env(k).status for k in range(K)]  # type: ignore[attr-defined]
+    n_binding = statuses.count("limit_binding")
+
     sol = solve(bs[0][0], bs[0][1], veh, duration_s=tf_list[0])
     t1000 = np.linspace(0.0, sol.duration_s, 1000)
     samp = sol.trajectory.sample
@@ -136,17 +159,26 @@ def main(argv: list[str] | None = None) -> int:
             "fixed": (fixed, 1000),
             "free": (free, 300),
             "sample": (lambda _k: samp(t1000), 300),
+            "free_env": (free_env, 20),
+            "free_loose": (free_loose, 50),
         },
         reps,
     )
-    t_ruckig, t_fixed, t_free, t_samp = (
-        med[k] / 1e3 for k in ("ruckig", "fixed", "free", "sample")
+    t_ruckig, t_fixed, t_free, t_samp, t_env, t_loose = (
+        med[k] / 1e3 for k in ("ruckig", "fixed", "free", "sample", "free_env", "free_loose")
     )
     rows: list[tuple[str, float, str, str]] = [  # (what, median, unit, target)
         ("ruckig `calculate()` (3 DoF, time-optimal)", t_ruckig, "µs", "baseline"),
         ("mavtraj `solve`, fixed duration", t_fixed, "µs", "≤ 1.0× ruckig"),
         ("mavtraj `solve`, free time", t_free, "µs", "≤ 5× ruckig"),
         ("`trajectory.sample`, 1000 points", t_samp, "µs", "≤ 50 µs"),
+        (
+            f"mavtraj `solve`, free time, envelope = ruckig's limits (binding on {n_binding}/{K})",
+            t_env,
+            "µs",
+            "≤ 5× ruckig",
+        ),
+        ("mavtraj `solve`, free time, envelope 10× wider (not binding)", t_loose, "µs", "—"),
     ]
 
     n_tr = 200
@@ -202,6 +234,8 @@ def main(argv: list[str] | None = None) -> int:
         + ("met" if t_fixed <= t_ruckig else "NOT met"),
         f"- free-time `solve` / ruckig = {t_free / t_ruckig:.2f} (target ≤ 5): "
         + ("met" if t_free <= 5 * t_ruckig else "NOT met"),
+        f"- free-time `solve` with the envelope / ruckig = {t_env / t_ruckig:.0f} (target ≤ 5): "
+        + ("met" if t_env <= 5 * t_ruckig else "NOT met"),
         f"- `solve_many` best rate {max(r for _, r in many_rates):,.0f}/s (target ≥ 2e6/s): "
         + ("met" if max(r for _, r in many_rates) >= 2e6 else "NOT met"),
         f"- sample 1000 points {t_samp:.1f} µs (target ≤ 50 µs): "

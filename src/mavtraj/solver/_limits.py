@@ -219,28 +219,32 @@ def search_excess(items: list[tuple[str, float]], trajectory: Trajectory) -> flo
     its zero crossings are those of :func:`max_excess`.
     """
     e = -math.inf
-    bounds: dict[str, float] | None = None
-    have_bounds = True
     for name, lim in items:
-        if have_bounds and name in SPEED_LIMITS:
-            if bounds is None:
-                bounds = trajectory.speed_upper_bounds()
-                have_bounds = bounds is not None
-            if bounds is not None:
-                b = bounds[name] / lim - 1.0
-                if b < 0.0:
-                    e = max(e, b)
-                    continue
+        if name in SPEED_LIMITS:
+            b = _bound_excess(trajectory, name, lim)
+            if b < 0.0:
+                e = max(e, b)
+                continue
         e = max(e, getattr(trajectory, PEAK_METHODS[name])()[0] / lim - 1.0)
     return e
+
+
+def _bound_excess(trajectory: Trajectory, name: str, lim: float) -> float:
+    """bound / lim - 1 for the cheapest bound that clears the limit (inf if none does)."""
+    for fine in (False, True):
+        bounds = trajectory.speed_upper_bounds(fine)
+        if bounds is None:
+            return math.inf
+        b = bounds[name] / lim - 1.0
+        if b < 0.0:
+            return b
+    return math.inf
 
 
 def _above(trajectory: Trajectory, name: str, level: float, inclusive: bool = False) -> bool:
     """Whether the exact peak of ``name`` exceeds ``level`` (reaches it, if ``inclusive``);
     a cheap upper bound below the level answers without the exact peak."""
-    if name in SPEED_LIMITS:
-        bounds = trajectory.speed_upper_bounds()
-        if bounds is not None and bounds[name] < level:
-            return False
+    if name in SPEED_LIMITS and _bound_excess(trajectory, name, level) < 0.0:
+        return False
     peak = getattr(trajectory, PEAK_METHODS[name])()[0]
     return bool(peak >= level) if inclusive else bool(peak > level)

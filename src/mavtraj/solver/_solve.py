@@ -882,6 +882,43 @@ def solve(
             kd = vehicle.drag_kg_s
             if method == "exact" or kd * tf < LONG_HAUL_MIN_Q * m:
                 return _fast_exact(start, goal, vehicle, tf, m, kd, method, t_start)
+    if (
+        duration_s is None
+        and type(limits) is Limits
+        and max_speed_m_s is None
+        and max_thrust_n is None
+        and max_tilt_deg is None
+        and (method == "auto" or method == "exact")
+        and type(start) is BoundaryState
+        and type(goal) is BoundaryState
+        and type(vehicle) is Vehicle
+        and vehicle.aero is None
+        and long_haul_tol_m == LONG_HAUL_TOL_M
+    ):
+        # Free time within an envelope: the optimum, if it respects every limit (checked on
+        # cheap bounds and end-point peaks first), is the answer.
+        limits.check_vehicle(vehicle.gravity_m_s2, "solve.limits")
+        items = limits.items()
+        fast = _fast_free(start, goal, vehicle, method, t_start)
+        if (
+            fast is not None
+            and fast.trajectory is not None
+            and (not items or search_excess(items, fast.trajectory) <= 0.0)
+        ):
+            fast._args = (
+                start,
+                goal,
+                vehicle,
+                None,
+                limits.max_speed_m_s,
+                limits.max_thrust_n,
+                method,
+                LONG_HAUL_TOL_M,
+                limits.max_tilt_deg,
+                *(getattr(limits, n) for n in _ENVELOPE_FIELDS),
+            )
+            fast.solve_time_s = time.perf_counter() - t_start
+            return fast
     if not isinstance(start, BoundaryState):
         raise InvalidInputError(f"solve.start must be a BoundaryState, got {start!r}")
     if not isinstance(goal, BoundaryState):

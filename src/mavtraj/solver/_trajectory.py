@@ -26,7 +26,7 @@ from scipy.optimize import brentq
 from mavtraj.errors import InvalidInputError
 
 if TYPE_CHECKING:
-    from mavtraj.solver._types import BoundaryState, Vehicle
+    from mavtraj.solver._types import BoundaryState, Vec3, Vehicle
 
 __all__ = ["Trajectory", "TrajectorySample"]
 
@@ -79,12 +79,15 @@ class Trajectory:
     """
 
     __slots__ = (
+        "_aends",
         "_alpha",
         "_basis",
+        "_bounds",
         "_coef",
         "_coef_builder",
         "_dcoef",
         "_peaks",
+        "_upf",
         "_upv",
         "cost",
         "drag_kg_s",
@@ -114,6 +117,9 @@ class Trajectory:
         self._dcoef: FloatArray | None = None
         self._peaks: dict[str, tuple[float, float]] = {}
         self._upv: FloatArray | None = None
+        self._upf: Vec3 | None = None
+        self._aends: tuple[Vec3, Vec3] | None = None
+        self._bounds: dict[bool, dict[str, float] | None] = {}
         self._alpha = alpha
         self.duration_s = duration_s
         self.drag_kg_s = drag_kg_s
@@ -416,14 +422,29 @@ class Trajectory:
 
     def _accel_ends(self) -> tuple[FloatArray, FloatArray]:
         """dv/dt at t = 0 and t = duration (cheap where the builder knows them)."""
-        ends_fn = getattr(self._coef_builder, "accel_ends", None)
-        if ends_fn is not None and self._coef is None:
-            a, b = ends_fn()
-            return np.asarray(a), np.asarray(b)
+        got = self._builder_accel_ends() if self._coef is None else None
+        if got is not None:
+            return np.asarray(got[0]), np.asarray(got[1])
         ends = self._eval(np.array([0.0, self.duration_s]), self.coefficients)[:, _A]
         return ends[0], ends[1]
 
-    def speed_upper_bounds(self) -> dict[str, float] | None:
+    def _builder_accel_ends(self) -> tuple[Vec3, Vec3] | None:
+        """The exact plan's end accelerations from its multipliers (None for long-haul)."""
+        if self._aends is None:
+            ends_fn = getattr(self._coef_builder, "accel_ends", None)
+            if ends_fn is None:
+                return None
+            self._aends = ends_fn()
+        return self._aends
+
+    def speed_upper_bounds(self, fine: bool = True) -> dict[str, float] | None:
+        """:meth:`_speed_upper_bounds`, memoised; ``fine=False``: the cheaper, looser bound
+        of the tangent triangle alone."""
+        if fine not in self._bounds:
+            self._bounds[fine] = self._speed_upper_bounds(fine)
+        return self._bounds[fine]
+
+    def _speed_upper_bounds(self, fine: bool) -> dict[str, float] | None:
         """Cheap upper bounds on the peak speed, horizontal, climb and descent speed (keyed by
         the limit names), or None where they are not available (long-haul plans).
 
@@ -436,15 +457,18 @@ class Trajectory:
         polygon's vertices. Only the end accelerations are needed, no coefficients: a limit
         search uses these to skip the exact peak of a limit that is clearly met.
         """
-        ends_fn = getattr(self._coef_builder, "accel_ends", None)
-        if ends_fn is None or self._coef is not None:
-            return None
-        a0, a1 = ends_fn()
-        v0 = self.start.velocity_m_s
+        ends = self._builder_accel_ends()
         tf = self.duration_s
-        if tf <= 0.0:
+        if ends is None or tf <= 0.0:
             return None
-        pts = _tangent_polygon(self._alpha, tf)
+        a0, a1 = ends
+        v0 = self.start.velocity_m_s
+        if fine:
+            pts = _tangent_polygon(self._alpha, tf)
+        else:  # the tangents at the ends: I2 = 0 and I1 = T meet at (T, 0)
+            q = self._alpha * tf
+            big_t = 0.5 * tf if q < 1e-8 else math.tanh(0.5 * q) / self._alpha
+            pts = [(0.0, 0.0), (big_t, 0.0), (big_t, big_t)]
         corners = [
             (
                 v0[0] + a0[0] * i1 + a1[0] * i2,
@@ -458,8 +482,7 @@ class Trajectory:
         slack = 1e-12 * (speed + 1e-300)
         out = {"max_speed_m_s": speed * (1.0 + 1e-12) + slack}
         if any(self.vehicle.gravity_m_s2):
-            up = self._up("speed bounds")
-            ux, uy, uz = float(up[0]), float(up[1]), float(up[2])
+            ux, uy, uz = self._up_floats("speed bounds")
             ws = [c[0] * ux + c[1] * uy + c[2] * uz for c in corners]
             hs = [
                 math.sqrt((c[0] - w * ux) ** 2 + (c[1] - w * uy) ** 2 + (c[2] - w * uz) ** 2)
@@ -479,11 +502,28 @@ class Trajectory:
         any projection P, d^2/dt^2 (1/2 |P a|^2) = |P a'|^2 + alpha^2 |P a|^2 >= 0: |P a| is
         convex-squared and peaks at t = 0 or t = duration.
         """
-        up = self._up("max_horizontal_acceleration")
+        ux, uy, uz = self._up_floats("max_horizontal_acceleration")
+        h = []
+        for a in self._accel_ends_floats():
+            w = a[0] * ux + a[1] * uy + a[2] * uz
+            h.append(math.sqrt((a[0] - w * ux) ** 2 + (a[1] - w * uy) ** 2 + (a[2] - w * uz) ** 2))
+        return (h[0], 0.0) if h[0] >= h[1] else (h[1], self.duration_s)
+
+    def _up_floats(self, what: str) -> tuple[float, float, float]:
+        """:meth:`_up` in plain floats (the end-point peaks are scalar code)."""
+        if self._upf is None:
+            self._upf = _up_of(self.vehicle.gravity_m_s2, what)
+        return self._upf
+
+    def _accel_ends_floats(self) -> tuple[Vec3, Vec3]:
+        got = self._builder_accel_ends() if self._coef is None else None
+        if got is not None:
+            return got
         a0, a1 = self._accel_ends()
-        h0 = float(np.linalg.norm(a0 - (a0 @ up) * up))
-        h1 = float(np.linalg.norm(a1 - (a1 @ up) * up))
-        return (h0, 0.0) if h0 >= h1 else (h1, self.duration_s)
+        return (
+            (float(a0[0]), float(a0[1]), float(a0[2])),
+            (float(a1[0]), float(a1[1]), float(a1[2])),
+        )
 
     @_cached
     def max_up_acceleration(self) -> tuple[float, float]:
@@ -493,18 +533,22 @@ class Trajectory:
         positive peak is at an end point. If s <= 0 at both ends, s is concave throughout
         and its peak is the single root of s' (bracketed, Brent's method) or an end.
         """
-        return self._vertical_accel_peak(self._up("max_up_acceleration"))
+        return self._vertical_accel_peak(self._up_floats("max_up_acceleration"))
 
     @_cached
     def max_down_acceleration(self) -> tuple[float, float]:
         """Peak dv/dt along gravity [m/s^2] (kinematic: free fall would be |g|) and when [s];
         exact as :meth:`max_up_acceleration`."""
-        return self._vertical_accel_peak(-self._up("max_down_acceleration"))
+        ux, uy, uz = self._up_floats("max_down_acceleration")
+        return self._vertical_accel_peak((-ux, -uy, -uz))
 
-    def _vertical_accel_peak(self, axis: FloatArray) -> tuple[float, float]:
+    def _vertical_accel_peak(self, axis_f: Vec3) -> tuple[float, float]:
         tf = self.duration_s
-        a0, a1 = self._accel_ends()
-        s0, s1 = float(a0 @ axis), float(a1 @ axis)
+        a0, a1 = self._accel_ends_floats()
+        ax, ay, az = axis_f
+        axis = np.array(axis_f)
+        s0 = a0[0] * ax + a0[1] * ay + a0[2] * az
+        s1 = a1[0] * ax + a1[1] * ay + a1[2] * az
         best = (s0, 0.0) if s0 >= s1 else (s1, tf)
         if best[0] > 0.0 or tf <= 0.0:
             return best
@@ -635,3 +679,22 @@ def _tangent_polygon(alpha: float, tf: float) -> list[tuple[float, float]]:
             out.extend(((x1, y0), (x0, y1)))
         out.append(p[k + 1])
     return out
+
+
+_UP_CACHE: dict[tuple[float, float, float], tuple[float, float, float]] = {}
+
+
+def _up_of(g: tuple[float, float, float], what: str) -> tuple[float, float, float]:
+    """-g / |g| in plain floats (memoised: a vehicle's gravity rarely changes)."""
+    got = _UP_CACHE.get(g)
+    if got is not None:
+        return got
+    gm = max(abs(g[0]), abs(g[1]), abs(g[2]))
+    if gm == 0.0:
+        raise InvalidInputError(f"{what} needs gravity to define 'up': gravity_m_s2 is zero")
+    gs = (g[0] / gm, g[1] / gm, g[2] / gm)  # scaled first: a subnormal g still has a norm
+    n = math.sqrt(gs[0] * gs[0] + gs[1] * gs[1] + gs[2] * gs[2])
+    up = (-gs[0] / n, -gs[1] / n, -gs[2] / n)
+    if len(_UP_CACHE) < 64:
+        _UP_CACHE[g] = up
+    return up
