@@ -368,3 +368,26 @@ def test_no_limits_keeps_the_fast_path() -> None:
     assert a.status == "ok"
     assert a.binding_limits == ()
     assert a.problem.limits.is_empty()
+
+
+def test_non_binding_envelope_keeps_its_limits_in_the_problem() -> None:
+    # the free optimum respects a wide envelope: answered from the fast path, and the
+    # problem it reports (to_dict, repr) still carries every limit
+    wide = Limits(**{k: 10.0 * v for k, v in PX4.items() if k != "max_tilt_deg"})
+    sol = solve(*HOP, QUAD, limits=wide)
+    free = solve(*HOP, QUAD)
+    assert sol.status == "ok"
+    assert (sol.duration_s, sol.cost) == (free.duration_s, free.cost)
+    assert sol.problem.limits == wide
+    again = Problem.from_dict(json.loads(sol.to_json())["problem"]).solve()
+    assert again.problem.limits == wide
+    assert again.duration_s == sol.duration_s
+
+    # the general path (a Vehicle subclass is not fast-pathed) agrees
+    class V(Vehicle):
+        pass
+
+    veh2 = V(QUAD.mass_kg, QUAD.drag_kg_s, QUAD.time_weight, QUAD.gravity_m_s2)
+    slow = solve(*HOP, veh2, limits=wide)
+    assert slow.status == "ok"
+    assert slow.duration_s == pytest.approx(sol.duration_s, rel=1e-12)
