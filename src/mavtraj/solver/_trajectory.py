@@ -39,9 +39,10 @@ def _cached(
     name = fn.__name__
 
     def wrapper(self: Trajectory) -> tuple[float, float]:
-        got = self._peaks.get(name)
+        memo = self._memo()
+        got = memo.peaks.get(name)
         if got is None:
-            got = self._peaks[name] = fn(self)
+            got = memo.peaks[name] = fn(self)
         return got
 
     wrapper.__name__ = name
@@ -71,6 +72,19 @@ class TrajectorySample:
     thrust: FloatArray
 
 
+class _Memo:
+    """What a trajectory memoises (it is immutable): peaks, "up", end accelerations, bounds."""
+
+    __slots__ = ("aends", "bounds", "peaks", "upf", "upv")
+
+    def __init__(self) -> None:
+        self.peaks: dict[str, tuple[float, float]] = {}
+        self.upv: FloatArray | None = None
+        self.upf: Vec3 | None = None
+        self.aends: tuple[Vec3, Vec3] | None = None
+        self.bounds: dict[bool, dict[str, float] | None] = {}
+
+
 class Trajectory:
     """An optimal (or long-haul approximate) trajectory over ``[0, duration_s]``.
 
@@ -79,16 +93,12 @@ class Trajectory:
     """
 
     __slots__ = (
-        "_aends",
         "_alpha",
         "_basis",
-        "_bounds",
         "_coef",
         "_coef_builder",
         "_dcoef",
-        "_peaks",
-        "_upf",
-        "_upv",
+        "_memo_obj",
         "cost",
         "drag_kg_s",
         "duration_s",
@@ -115,11 +125,7 @@ class Trajectory:
         self._coef_builder = coef_builder  # callable -> (K, 12) array; built on first use
         self._coef: FloatArray | None = None
         self._dcoef: FloatArray | None = None
-        self._peaks: dict[str, tuple[float, float]] = {}
-        self._upv: FloatArray | None = None
-        self._upf: Vec3 | None = None
-        self._aends: tuple[Vec3, Vec3] | None = None
-        self._bounds: dict[bool, dict[str, float] | None] = {}
+        self._memo_obj: _Memo | None = None  # peaks and the like, made on first use
         self._alpha = alpha
         self.duration_s = duration_s
         self.drag_kg_s = drag_kg_s
@@ -134,6 +140,12 @@ class Trajectory:
             f"<Trajectory {self.method} duration_s={self.duration_s!r} cost={self.cost!r} "
             f"drag_kg_s={self.drag_kg_s!r}>"
         )
+
+    def _memo(self) -> _Memo:
+        m = self._memo_obj
+        if m is None:
+            m = self._memo_obj = _Memo()
+        return m
 
     # -- coefficients ---------------------------------------------------------------------
     @property
@@ -409,15 +421,16 @@ class Trajectory:
     # -- the autopilots' envelope: horizontal / vertical (along gravity) -------------------
     def _up(self, what: str) -> FloatArray:
         """The unit vector against gravity; an input error naming ``what`` if g is zero."""
-        if self._upv is not None:
-            return self._upv
+        memo = self._memo()
+        if memo.upv is not None:
+            return memo.upv
         g = np.asarray(self.vehicle.gravity_m_s2, dtype=np.float64)
         gmax = float(np.abs(g).max())
         if gmax == 0.0:
             raise InvalidInputError(f"{what} needs gravity to define 'up': gravity_m_s2 is zero")
         g = g / gmax  # scaled first, so that a tiny (even subnormal) gravity still has a norm
         up: FloatArray = -g / float(np.linalg.norm(g))
-        self._upv = up
+        memo.upv = up
         return up
 
     def _accel_ends(self) -> tuple[FloatArray, FloatArray]:
@@ -430,19 +443,21 @@ class Trajectory:
 
     def _builder_accel_ends(self) -> tuple[Vec3, Vec3] | None:
         """The exact plan's end accelerations from its multipliers (None for long-haul)."""
-        if self._aends is None:
+        memo = self._memo()
+        if memo.aends is None:
             ends_fn = getattr(self._coef_builder, "accel_ends", None)
             if ends_fn is None:
                 return None
-            self._aends = ends_fn()
-        return self._aends
+            memo.aends = ends_fn()
+        return memo.aends
 
     def speed_upper_bounds(self, fine: bool = True) -> dict[str, float] | None:
         """:meth:`_speed_upper_bounds`, memoised; ``fine=False``: the cheaper, looser bound
         of the tangent triangle alone."""
-        if fine not in self._bounds:
-            self._bounds[fine] = self._speed_upper_bounds(fine)
-        return self._bounds[fine]
+        bounds = self._memo().bounds
+        if fine not in bounds:
+            bounds[fine] = self._speed_upper_bounds(fine)
+        return bounds[fine]
 
     def _speed_upper_bounds(self, fine: bool) -> dict[str, float] | None:
         """Cheap upper bounds on the peak speed, horizontal, climb and descent speed (keyed by
@@ -511,9 +526,10 @@ class Trajectory:
 
     def _up_floats(self, what: str) -> tuple[float, float, float]:
         """:meth:`_up` in plain floats (the end-point peaks are scalar code)."""
-        if self._upf is None:
-            self._upf = _up_of(self.vehicle.gravity_m_s2, what)
-        return self._upf
+        memo = self._memo()
+        if memo.upf is None:
+            memo.upf = _up_of(self.vehicle.gravity_m_s2, what)
+        return memo.upf
 
     def _accel_ends_floats(self) -> tuple[Vec3, Vec3]:
         got = self._builder_accel_ends() if self._coef is None else None
