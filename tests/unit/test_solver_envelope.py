@@ -391,3 +391,32 @@ def test_non_binding_envelope_keeps_its_limits_in_the_problem() -> None:
     slow = solve(*HOP, veh2, limits=wide)
     assert slow.status == "ok"
     assert slow.duration_s == pytest.approx(sol.duration_s, rel=1e-12)
+
+
+def test_envelope_with_the_papers_drag_rule_case1() -> None:
+    # Case 1 (ENU, the paper's kd = k dist / tf rule re-evaluated per duration)
+    start = BoundaryState((-1.5, 0.0, 1.0), (1.0, 0.0, -1.0))
+    goal = BoundaryState((10.0, 2.0, 5.0), (0.0, 2.0, 0.0))
+    veh = Vehicle(1.388, 0.0, 10.0, ENU, aero=AeroDrag(0.3, 0.35, 1.225))
+    lim = Limits(max_horizontal_acceleration_m_s2=3.0, max_climb_speed_m_s=2.0)
+    sol = solve(start, goal, veh, limits=lim)
+    assert sol.status == "limit_binding", sol.message
+    env = dense_envelope(sol.trajectory)
+    assert env["max_horizontal_acceleration_m_s2"] <= 3.0 * (1 + 1e-9)
+    assert env["max_climb_speed_m_s"] <= 2.0 * (1 + 1e-9)
+    assert sol.drag_kg_s == pytest.approx(veh.aero.kd_per_speed * 12.338963 / sol.duration_s)
+
+
+def test_envelope_on_a_long_haul_flight() -> None:
+    # Case 2 (Sikorsky Firefly, ENU, Q ~ 27): a 5 m/s climb limit and a 45 m/s horizontal
+    # limit stretch the flight; the plan (long-haul or exact) respects both at dense samples
+    start = BoundaryState((-1.5, 0.0, 10.0), (30.0, 5.0, 3.0))
+    goal = BoundaryState((17810.0, 26370.0, 3645.0), (4.0, 32.0, 0.0))
+    veh = Vehicle(930.0, 0.0, 10.0, ENU, aero=AeroDrag(0.3, 2.54, 1.0251))
+    lim = Limits(max_horizontal_speed_m_s=45.0, max_climb_speed_m_s=4.0)
+    sol = solve(start, goal, veh, limits=lim)
+    assert sol.status == "limit_binding", sol.message
+    env = dense_envelope(sol.trajectory, 200001)
+    assert env["max_horizontal_speed_m_s"] <= 45.0 * (1 + 1e-9)
+    assert env["max_climb_speed_m_s"] <= 4.0 * (1 + 1e-9)
+    assert "max_climb_speed_m_s" in sol.binding_limits
