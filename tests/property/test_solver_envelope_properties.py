@@ -191,7 +191,9 @@ def test_each_limit_respected_at_dense_samples(pb: dict, name: str, frac: float)
         assert sol.duration_s == pytest.approx(free.duration_s, rel=1e-9)
     else:
         assert peak > lim
-        assert sol.binding_limits, sol.message
+        # at its bound, or a local minimum of J among the feasible durations (J*(tf) can
+        # have two local minima)
+        assert sol.binding_limits or "local minimum" in sol.message, sol.message
         grid = _grid(pb, sol.duration_s, limits)
         assert all(j >= sol.cost * (1 - 1e-9) - 1e-9 * abs(sol.cost) for _, j in grid), (
             sol.duration_s,
@@ -310,7 +312,7 @@ def test_drone_scale_autopilot_envelope_is_cheapest_feasible(pb: dict, scale: fl
     for name, lim in kw.items():
         assert d[name].max() <= lim * (1 + 1e-9) + 1e-12 * _scale(d[name]), name
     if sol.status == "limit_binding":
-        assert sol.binding_limits
+        assert sol.binding_limits or "local minimum" in sol.message, sol.message
         grid = _grid(pb, sol.duration_s, limits, n=41)
         assert all(j >= sol.cost * (1 - 1e-9) for _, j in grid), (sol.duration_s, sol.cost)
 

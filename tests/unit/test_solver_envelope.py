@@ -420,3 +420,43 @@ def test_envelope_on_a_long_haul_flight() -> None:
     assert env["max_horizontal_speed_m_s"] <= 45.0 * (1 + 1e-9)
     assert env["max_climb_speed_m_s"] <= 4.0 * (1 + 1e-9)
     assert "max_climb_speed_m_s" in sol.binding_limits
+
+
+def test_vanishing_drag_free_time_no_overflow() -> None:
+    # kd = 1e-300: Theorem 3's 2 m / kd overflowed to inf and the long-haul check then raised
+    # a RuntimeWarning (found by a longer random run; it predates the envelope)
+    veh = Vehicle(1.0, 1e-300, 1.0, NED)
+    start, goal = BoundaryState((0.0, 0.0, 0.0)), BoundaryState((3.0, 0.0, 0.0), (0.0, 0.0, 1e-3))
+    assert solve(start, goal, veh).status == "ok"
+    sol = solve(start, goal, veh, limits=Limits(max_horizontal_acceleration_m_s2=1.0))
+    assert sol.status == "limit_binding"
+    assert sol.trajectory.max_horizontal_acceleration()[0] == pytest.approx(1.0, rel=1e-7)
+
+
+@pytest.mark.parametrize(
+    ("x0", "xf", "ci", "g", "name"),
+    [
+        # NED, goal diving at 7.9 m/s: the optimum first climbs at 1.55 m/s; under a 0.77 m/s
+        # climb limit the cheapest plan is J's other local minimum, a short direct dive
+        ([0.0, 0.0, -0.839, 0.0, 0.0, -0.001], [-0.071, 0.0, -0.001, 0.0, -0.095, 7.938],
+         12.0, NED, "max_climb_speed_m_s"),
+        # ENU, rising to 8 m/s at the goal: the horizontal limit is met below the optimum
+        ([0.0, 0.0, -1.062, -0.001, -0.002, 0.0], [-0.003, 0.001, 0.0, 0.0, 0.0, 8.011],
+         1.0, ENU, "max_horizontal_speed_m_s"),
+    ],
+)  # fmt: skip
+def test_cheapest_feasible_near_the_other_local_minimum_of_j(x0, xf, ci, g, name) -> None:
+    # found by a longer random run: a component speed limit can be met by a *shorter*
+    # flight, and the cheapest feasible one may sit near J*(tf)'s second local minimum
+    start = BoundaryState(tuple(x0[:3]), tuple(x0[3:]))
+    goal = BoundaryState(tuple(xf[:3]), tuple(xf[3:]))
+    veh = Vehicle(1.0, 0.0, ci, g)
+    free = solve(start, goal, veh)
+    lim = Limits(**{name: 0.5 * getattr(free.trajectory, PEAK_METHODS[name])()[0]})
+    sol = solve(start, goal, veh, limits=lim)
+    assert sol.status == "limit_binding", sol.message
+    assert sol.duration_s < free.duration_s
+    scan = _dense_scan(start, goal, veh, lim, 0.05 * free.duration_s, 3 * free.duration_s, 600)
+    best_j = min(j for _, j in scan)
+    assert sol.cost <= best_j * (1 + 1e-12)
+    assert dense_envelope(sol.trajectory)[name] <= getattr(lim, name) * (1 + 1e-9)

@@ -629,7 +629,9 @@ class _Case:
         for i in range(3):
             b = self.dp[i] - (self.vf[i] + self.v0[i]) / alpha
             b2 += b * b
-        return 2.0 / alpha + kd * math.sqrt(b2 / den)
+        t3 = 2.0 / alpha + kd * math.sqrt(b2 / den)
+        # a vanishing kd (1e-300) makes 2/alpha overflow: no long-haul duration then
+        return t3 if math.isfinite(t3) else None
 
     def is_trivial(self) -> bool:
         return self.dist == 0.0 and self.v0 == (0.0, 0.0, 0.0) and self.vf == (0.0, 0.0, 0.0)
@@ -667,6 +669,23 @@ class _Case:
         if tf is None:
             return None, n, "no finite optimal duration found (dJ/dtf does not change sign)"
         return tf, n, ""
+
+    def exact_local_minima(self) -> list[float]:
+        """Every local minimum of the exact J(tf) the free-time search starts from (one, or
+        two where J*(tf) has two): a limit search must look around each."""
+        seeds = self.drag_free_seeds()
+        if self.veh.aero is not None:
+            return [self.minimize_cost(self.exact_cost, seed)[0] for seed in seeds]
+        kd = self.veh.drag_kg_s
+        c = self.hover_rate(self.geff(kd))
+        if c <= 0.0 or len(seeds) < 2:
+            return []
+        out: list[float] = []
+        for seed in seeds:
+            tf, _ = _best_exact_root(self.p0, self.v0, self.pf, self.vf, self.m, kd, c, [seed])
+            if tf is not None:
+                out.append(tf)
+        return out
 
     def minimize_cost(self, cost_fn: Any, guess: float) -> tuple[float, int]:
         """Bounded Brent minimisation of J(tf) around ``guess`` (used when kd depends on tf)."""
@@ -1175,7 +1194,10 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
                 tf,
                 method,
             )
-        downward = any(name not in SPEED_LIMITS for name, _ in items)
+        # Remark 3: a longer flight is slower, so a speed limit alone only stretches; the
+        # others (thrust, tilt, accelerations, and the horizontal / vertical parts of the
+        # velocity, e.g. a climb that a short dive avoids) may be met by a shorter flight.
+        downward = any(name != "max_speed_m_s" for name, _ in items)
 
         # cheap first: the end-point limits (accelerations, thrust, tilt), then speeds, whose
         # exact peaks are needed only where their cheap bounds do not clear them
@@ -1189,6 +1211,24 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
             tf, plan, excess, downward=downward, lower_bound=lower_bound, floor=floor
         )
         iterations += found[1]
+        # J*(tf) can have a second local minimum: the cheapest feasible duration may lie
+        # near that one instead (found by the verification: a dive that avoids a climb)
+        if method == "exact" and problem.method != "long_haul":
+            for t_m in case.exact_local_minima():
+                if abs(t_m - tf) <= 1e-9 * tf:
+                    continue
+                iterations += 1
+                if lower_bound(t_m) <= 0.0 and excess(plan(t_m)[0]) <= 0.0:
+                    other: tuple[float | None, int] = (t_m, 0)  # feasible as it is
+                else:
+                    other = _cheapest_feasible(
+                        t_m, plan, excess, downward=True, lower_bound=lower_bound, floor=floor
+                    )
+                iterations += other[1]
+                if other[0] is not None and (
+                    found[0] is None or plan(other[0])[1] < plan(found[0])[1]
+                ):
+                    found = other
         if found[0] is None:
             why = _infeasible_why(case, problem, tf, plan, items, traj, limits)
             return _infeasible(problem, why, t_start, tf, method)
@@ -1199,7 +1239,12 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
         how = "stretched" if tf_b > tf else "shortened"
         message = (
             f"the optimal duration {tf!r} s breaks the limit {', '.join(broken)}; "
-            f"{how} to {tf_b!r} s" + (f", where {', '.join(binding)} bind" if binding else "")
+            f"{how} to {tf_b!r} s"
+            + (
+                f", where {', '.join(binding)} bind"
+                if binding
+                else ", a local minimum of J among the durations that respect the limits"
+            )
         )
         tf = tf_b
     return Solution(
@@ -1239,7 +1284,7 @@ def _infeasible_why(
             tf,
             plan,
             lambda tr, one=one: search_excess(one, tr),
-            downward=name not in SPEED_LIMITS,
+            downward=name != "max_speed_m_s",
             lower_bound=lb,
             floor=floor,
         )
@@ -1400,15 +1445,24 @@ def _cheapest_feasible(
     for step, limit in ((_SCAN_RATIO, _MAX_STRETCH), (1.0 / _SCAN_RATIO, 1.0 / _MAX_SHRINK)):
         if step < 1.0 and not downward:
             continue
+        # Downward, once the upward scan has a candidate, a duration whose J is already no
+        # cheaper cannot win: its limits are not evaluated (J is cheap, peaks are not).
+        j_best = min(cost(c) for c in cands) if cands else math.inf
         prev, t = tf_opt, tf_opt * step
         while (t <= tf_opt * limit) if step > 1.0 else (t >= max(tf_opt * limit, floor)):
+            if step < 1.0 and cost(t) >= j_best:
+                prev, t = t, t * step
+                continue
             if ex(t) <= 0.0:
-                lo, hi = (prev, t) if prev < t else (t, prev)
-                b = brentq(ex, lo, hi, xtol=_TF_RTOL * lo, rtol=4 * np.finfo(float).eps)
-                if ex(b) > 0.0:  # keep the feasible side of the boundary
-                    b = b * (1.0 + 4.0 * _TF_RTOL) if step > 1.0 else b * (1.0 - 4.0 * _TF_RTOL)
-                if ex(b) <= 0.0:
-                    cands.append(b)
+                if ex(prev) > 0.0:
+                    lo, hi = (prev, t) if prev < t else (t, prev)
+                    b = brentq(ex, lo, hi, xtol=_TF_RTOL * lo, rtol=4 * np.finfo(float).eps)
+                    if ex(b) > 0.0:  # keep the feasible side of the boundary
+                        b = b * (1.0 + 4.0 * _TF_RTOL) if step > 1.0 else b * (1.0 - 4.0 * _TF_RTOL)
+                    if ex(b) <= 0.0:
+                        cands.append(b)
+                else:  # (prev was skipped as too costly, and is feasible too)
+                    cands.append(t)
                 # Inside the feasible run: does J keep falling away from the optimum?
                 j_prev, t_prev = cost(t), t
                 t_next = t * step
