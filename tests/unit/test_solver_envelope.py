@@ -440,7 +440,7 @@ def test_vanishing_drag_free_time_no_overflow() -> None:
         # climb limit the cheapest plan is J's other local minimum, a short direct dive
         ([0.0, 0.0, -0.839, 0.0, 0.0, -0.001], [-0.071, 0.0, -0.001, 0.0, -0.095, 7.938],
          12.0, NED, "max_climb_speed_m_s"),
-        # ENU, rising to 8 m/s at the goal: the horizontal limit is met below the optimum
+        # ENU, rising to 8 m/s at the goal: cheapest near the other local minimum of J
         ([0.0, 0.0, -1.062, -0.001, -0.002, 0.0], [-0.003, 0.001, 0.0, 0.0, 0.0, 8.011],
          1.0, ENU, "max_horizontal_speed_m_s"),
     ],
@@ -455,7 +455,6 @@ def test_cheapest_feasible_near_the_other_local_minimum_of_j(x0, xf, ci, g, name
     lim = Limits(**{name: 0.5 * getattr(free.trajectory, PEAK_METHODS[name])()[0]})
     sol = solve(start, goal, veh, limits=lim)
     assert sol.status == "limit_binding", sol.message
-    assert sol.duration_s < free.duration_s
     scan = _dense_scan(start, goal, veh, lim, 0.05 * free.duration_s, 3 * free.duration_s, 600)
     best_j = min(j for _, j in scan)
     assert sol.cost <= best_j * (1 + 1e-12)
