@@ -459,3 +459,20 @@ def test_cheapest_feasible_near_the_other_local_minimum_of_j(x0, xf, ci, g, name
     best_j = min(j for _, j in scan)
     assert sol.cost <= best_j * (1 + 1e-12)
     assert dense_envelope(sol.trajectory)[name] <= getattr(lim, name) * (1 + 1e-9)
+
+
+def test_speed_bounds_with_vanishing_drag_do_not_divide_by_zero() -> None:
+    # kd = 3.7e-258: alpha * E(2Q) underflowed to 0 in the bound polygon (a longer random
+    # run); the f1 form has no division by alpha
+    veh = Vehicle(1.0, 3.675666545280375e-258, 1.0, NED)
+    start, goal = BoundaryState((0.0, 0.0, 0.0)), BoundaryState((0.0, 0.0, 0.0), (0.0, 0.0, -0.45))
+    sol = solve(
+        start, goal, veh, limits=Limits(max_climb_speed_m_s=0.9, max_up_acceleration_m_s2=1.2)
+    )
+    assert sol.status in ("ok", "limit_binding")
+    env = dense_envelope(sol.trajectory)
+    assert env["max_climb_speed_m_s"] <= 0.9 * (1 + 1e-9)
+    assert env["max_up_acceleration_m_s2"] <= 1.2 * (1 + 1e-9)
+    b = solve(start, goal, veh, duration_s=2.0).trajectory.speed_upper_bounds()
+    exact = solve(start, goal, veh, duration_s=2.0).trajectory.max_climb_speed()[0]
+    assert exact <= b["max_climb_speed_m_s"] <= exact * (1 + 1e-9) + 1e-12

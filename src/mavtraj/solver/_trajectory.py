@@ -651,32 +651,37 @@ def _tangent_polygon(alpha: float, tf: float) -> list[tuple[float, float]]:
     I1(t) = E(2w) E(2u) / (alpha E(2Q)), I2(t) = exp(2u - Q) E(2u)^2 / (alpha E(2Q)).
     At alpha = 0: s(x) = x/tf, I1 = t - t^2/(2 tf), I2 = t^2/(2 tf).
     """
+
+    def _f1(x: float) -> float:
+        return -math.expm1(-x) / x if x != 0.0 else 1.0
+
     q = alpha * tf
     n = _BOUND_POINTS
     ts = [tf * k / n for k in range(n + 1)]
     p: list[tuple[float, float]] = []
     d: list[tuple[float, float]] = []
-    if q < 1e-300 or alpha == 0.0:
-        for t in ts:
-            p.append((t - t * t / (2.0 * tf), t * t / (2.0 * tf)))
-            d.append(((tf - t) / tf, t / tf))
-    else:
-        e2q = -math.expm1(-2.0 * q)
-
-        def sig(x: float) -> float:
-            return math.exp(alpha * x - q) * -math.expm1(-2.0 * alpha * x) / e2q
-
-        for t in ts:
-            u = 0.5 * alpha * t
-            w = q - u
-            e2u = -math.expm1(-2.0 * u)
-            p.append(
-                (
-                    -math.expm1(-2.0 * w) * e2u / (alpha * e2q),
-                    math.exp(2.0 * u - q) * e2u * e2u / (alpha * e2q),
-                )
+    # the same in terms of f1(x) = E(x)/x (1 at 0): no division by alpha, so no overflow
+    # or underflow for a vanishing kd (1e-300), and exactly the kd = 0 forms at alpha = 0
+    f2q = _f1(2.0 * q)
+    for t in ts:
+        r = tf - t
+        p.append(
+            (
+                (2.0 * tf - t)
+                * t
+                / (2.0 * tf)
+                * _f1(alpha * (2.0 * tf - t))
+                * _f1(alpha * t)
+                / f2q,
+                math.exp(alpha * t - q) * t * t / (2.0 * tf) * _f1(alpha * t) ** 2 / f2q,
             )
-            d.append((sig(tf - t), sig(t)))
+        )
+        d.append(
+            (
+                math.exp(alpha * r - q) * (r / tf) * _f1(2.0 * alpha * r) / f2q,
+                math.exp(alpha * t - q) * (t / tf) * _f1(2.0 * alpha * t) / f2q,
+            )
+        )
     out = [p[0]]
     for k in range(n):
         (x0, y0), (x1, y1) = p[k], p[k + 1]
