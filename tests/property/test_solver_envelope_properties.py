@@ -189,7 +189,7 @@ def test_each_limit_respected_at_dense_samples(pb: dict, name: str, frac: float)
     if sol.status == "ok":
         assert peak <= lim * (1 + 1e-9)  # only where the optimum respects it
         assert sol.duration_s == pytest.approx(free.duration_s, rel=1e-9)
-    else:
+    elif lim > bc * (1 + 1e-9):  # (at a boundary speed, feasibility is decided by rounding)
         assert peak > lim
         # at its bound, or a local minimum of J among the feasible durations (J*(tf) can
         # have two local minima)

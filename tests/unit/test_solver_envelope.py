@@ -476,3 +476,24 @@ def test_speed_bounds_with_vanishing_drag_do_not_divide_by_zero() -> None:
     b = solve(start, goal, veh, duration_s=2.0).trajectory.speed_upper_bounds()
     exact = solve(start, goal, veh, duration_s=2.0).trajectory.max_climb_speed()[0]
     assert exact <= b["max_climb_speed_m_s"] <= exact * (1 + 1e-9) + 1e-12
+
+
+def test_noisy_excess_at_the_boundary_keeps_the_feasible_candidate() -> None:
+    # Q ~ 6000 (long-haul plans): the limit excess flips sign at the 1e-12 level around the
+    # boundary; a candidate nudged by 4e-13 could still read infeasible and was dropped,
+    # turning a feasible request into "infeasible" (found by a longer random run)
+    start = BoundaryState((0.0, 0.0, 0.0))
+    goal = BoundaryState((0.001, 0.001, 0.0), (0.0, 0.0, -17.168))
+    veh = Vehicle(1.0, 2920.132142711761, 0.0, ENU)
+    lim = Limits(
+        max_horizontal_speed_m_s=0.001,
+        max_climb_speed_m_s=0.0028579852843750864,
+        max_descent_speed_m_s=18.0264,
+        max_horizontal_acceleration_m_s2=2.2943107389825803,
+        max_up_acceleration_m_s2=9.537936791197788,
+        max_down_acceleration_m_s2=50142.36656286671,
+    )
+    sol = solve(start, goal, veh, limits=lim)
+    assert sol.status == "limit_binding", sol.message
+    assert lim.excess(sol.trajectory) <= 0.0
+    assert "max_climb_speed_m_s" in sol.binding_limits

@@ -49,6 +49,11 @@ __all__ = [
     "search_excess",
 ]
 
+#: A peak respects its limit if peak <= limit * (1 + RESPECT_RTOL): 0, strictly (a plan
+#: never exceeds a limit, not even by rounding; a limit equal to a boundary speed is then
+#: met or not by the last ulp).
+RESPECT_RTOL = 0.0
+
 #: Each limit's field name -> the Trajectory method returning its peak as (value, time_s).
 PEAK_METHODS: dict[str, str] = {
     "max_speed_m_s": "max_speed",
@@ -175,13 +180,14 @@ class Limits:
         return {name: getattr(trajectory, PEAK_METHODS[name])() for name, _ in self.items()}
 
     def excess(self, trajectory: Trajectory) -> float:
-        """max over the set limits of peak / limit - 1: <= 0 where every limit holds
-        (-inf with no limits)."""
+        """max over the set limits of peak / limit - 1 - RESPECT_RTOL: <= 0 where every limit
+        holds (-inf with no limits)."""
         return max_excess(self.items(), trajectory)
 
     def violations(self, trajectory: Trajectory, rtol: float = 0.0) -> list[str]:
         """Names of the limits the trajectory breaks by more than ``rtol`` (relative)."""
-        return [n for n, lim in self.items() if _above(trajectory, n, lim * (1.0 + rtol))]
+        level = 1.0 + rtol + RESPECT_RTOL
+        return [n for n, lim in self.items() if _above(trajectory, n, lim * level)]
 
     def active(self, trajectory: Trajectory, rtol: float = 1e-7) -> list[str]:
         """Names of the limits the trajectory meets within ``rtol`` of the bound (binding)."""
@@ -202,10 +208,10 @@ class Limits:
 
 
 def max_excess(items: list[tuple[str, float]], trajectory: Trajectory) -> float:
-    """max over ``items`` (name, limit) of peak / limit - 1 (-inf for none)."""
+    """max over ``items`` (name, limit) of peak / limit - 1 - RESPECT_RTOL (-inf for none)."""
     e = -math.inf
     for name, lim in items:
-        e = max(e, getattr(trajectory, PEAK_METHODS[name])()[0] / lim - 1.0)
+        e = max(e, getattr(trajectory, PEAK_METHODS[name])()[0] / lim - 1.0 - RESPECT_RTOL)
     return e
 
 
@@ -225,7 +231,7 @@ def search_excess(items: list[tuple[str, float]], trajectory: Trajectory) -> flo
             if b < 0.0:
                 e = max(e, b)
                 continue
-        e = max(e, getattr(trajectory, PEAK_METHODS[name])()[0] / lim - 1.0)
+        e = max(e, getattr(trajectory, PEAK_METHODS[name])()[0] / lim - 1.0 - RESPECT_RTOL)
     return e
 
 
@@ -235,7 +241,7 @@ def _bound_excess(trajectory: Trajectory, name: str, lim: float) -> float:
         bounds = trajectory.speed_upper_bounds(fine)
         if bounds is None:
             return math.inf
-        b = bounds[name] / lim - 1.0
+        b = bounds[name] / lim - 1.0 - RESPECT_RTOL
         if b < 0.0:
             return b
     return math.inf

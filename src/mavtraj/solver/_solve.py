@@ -1457,10 +1457,17 @@ def _cheapest_feasible(
                 if ex(prev) > 0.0:
                     lo, hi = (prev, t) if prev < t else (t, prev)
                     b = brentq(ex, lo, hi, xtol=_TF_RTOL * lo, rtol=4 * np.finfo(float).eps)
-                    if ex(b) > 0.0:  # keep the feasible side of the boundary
-                        b = b * (1.0 + 4.0 * _TF_RTOL) if step > 1.0 else b * (1.0 - 4.0 * _TF_RTOL)
-                    if ex(b) <= 0.0:
-                        cands.append(b)
+                    # keep the feasible side of the boundary: the excess can be noisy at
+                    # the 1e-12 level there, so step into the feasible run until it holds
+                    # (t itself, a grid point, is known to be feasible)
+                    k = 0
+                    while ex(b) > 0.0 and k < 8:
+                        f = 4.0**k * 4.0 * _TF_RTOL
+                        b = b * (1.0 + f) if step > 1.0 else b * (1.0 - f)
+                        k += 1
+                    if (b - t) * (b - prev) > 0.0 or ex(b) > 0.0:
+                        b = t
+                    cands.append(b)
                 else:  # (prev was skipped as too costly, and is feasible too)
                     cands.append(t)
                 # Inside the feasible run: does J keep falling away from the optimum?
