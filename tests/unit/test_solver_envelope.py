@@ -497,3 +497,28 @@ def test_noisy_excess_at_the_boundary_keeps_the_feasible_candidate() -> None:
     assert sol.status == "limit_binding", sol.message
     assert lim.excess(sol.trajectory) <= 0.0
     assert "max_climb_speed_m_s" in sol.binding_limits
+
+
+def test_narrow_window_between_two_limits_is_found() -> None:
+    # up acceleration binds below ~4.74 s, descent speed above ~5.2 s: the feasible window
+    # between them is narrower than the scan's 9 % step (found by a longer random run);
+    # the scan now looks between two infeasible grid points where the dominant limit changes
+    start = BoundaryState((0.0, 0.0, -0.467), (0.004, 0.0, -0.001))
+    goal = BoundaryState((0.0, 0.003, -0.209), (0.001, -0.03, 2.718))
+    veh = Vehicle(3.5, 0.21875, 1.0, ENU)
+    lim = Limits(
+        max_horizontal_speed_m_s=6.6889168269312,
+        max_climb_speed_m_s=2.74518,
+        max_descent_speed_m_s=0.8361146033664,
+        max_horizontal_acceleration_m_s2=2.787048677888,
+        max_up_acceleration_m_s2=2.2296389423104,
+        max_down_acceleration_m_s2=1.6722292067328,
+    )
+    sol = solve(start, goal, veh, limits=lim)
+    assert sol.status == "limit_binding", sol.message
+    assert 4.0 < sol.duration_s < 6.0
+    scan = _dense_scan(start, goal, veh, lim, 3.0, 40.0, 400)
+    assert sol.cost <= min(j for _, j in scan) * (1 + 1e-12)
+    env = dense_envelope(sol.trajectory)
+    for k, v in lim.items():
+        assert env[k] <= v * (1 + 1e-9), k

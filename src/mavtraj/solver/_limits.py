@@ -45,6 +45,7 @@ __all__ = [
     "NEEDS_GRAVITY",
     "PEAK_METHODS",
     "Limits",
+    "dominant_limit",
     "max_excess",
     "search_excess",
 ]
@@ -213,6 +214,17 @@ def max_excess(items: list[tuple[str, float]], trajectory: Trajectory) -> float:
     for name, lim in items:
         e = max(e, getattr(trajectory, PEAK_METHODS[name])()[0] / lim - 1.0 - RESPECT_RTOL)
     return e
+
+
+def dominant_limit(items: list[tuple[str, float]], trajectory: Trajectory) -> str:
+    """The name of the limit with the largest exact excess (memoised peaks: cheap after a
+    :func:`search_excess` of the same trajectory, apart from the speed peaks it skipped)."""
+    best, name = -math.inf, ""
+    for n, lim in items:
+        e = getattr(trajectory, PEAK_METHODS[n])()[0] / lim
+        if e > best:
+            best, name = e, n
+    return name
 
 
 def search_excess(items: list[tuple[str, float]], trajectory: Trajectory) -> float:

@@ -18,7 +18,13 @@ from scipy.optimize import brentq, minimize_scalar
 from mavtraj.errors import InvalidInputError
 from mavtraj.solver import _kernel
 from mavtraj.solver._kernel import ExactAxes, exact_axes, exact_hamiltonian_dt
-from mavtraj.solver._limits import LIMIT_UNITS, SPEED_LIMITS, Limits, search_excess
+from mavtraj.solver._limits import (
+    LIMIT_UNITS,
+    SPEED_LIMITS,
+    Limits,
+    dominant_limit,
+    search_excess,
+)
 from mavtraj.solver._trajectory import FloatArray, Trajectory
 from mavtraj.solver._types import AeroDrag, BoundaryState, Vec3, Vehicle, finite_float
 
@@ -1207,8 +1213,18 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
             return search_excess(order, tr)
 
         lower_bound, floor = _kinematic_bounds(case, items, problem.long_haul_tol_m)
+
+        def dominant(tr: Trajectory) -> str:
+            return dominant_limit(items, tr)
+
         found = _cheapest_feasible(
-            tf, plan, excess, downward=downward, lower_bound=lower_bound, floor=floor
+            tf,
+            plan,
+            excess,
+            downward=downward,
+            lower_bound=lower_bound,
+            floor=floor,
+            dominant=dominant if len(items) > 1 else None,
         )
         iterations += found[1]
         # J*(tf) can have a second local minimum: the cheapest feasible duration may lie
@@ -1222,7 +1238,13 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
                     other: tuple[float | None, int] = (t_m, 0)  # feasible as it is
                 else:
                     other = _cheapest_feasible(
-                        t_m, plan, excess, downward=True, lower_bound=lower_bound, floor=floor
+                        t_m,
+                        plan,
+                        excess,
+                        downward=True,
+                        lower_bound=lower_bound,
+                        floor=floor,
+                        dominant=dominant if len(items) > 1 else None,
                     )
                 iterations += other[1]
                 if other[0] is not None and (
@@ -1400,6 +1422,7 @@ def _cheapest_feasible(
     downward: bool,
     lower_bound: Any = None,
     floor: float = 0.0,
+    dominant: Any = None,
 ) -> tuple[float | None, int]:
     """The cheapest duration whose plan respects the limits, near the infeasible optimum.
 
@@ -1453,6 +1476,28 @@ def _cheapest_feasible(
             if step < 1.0 and cost(t) >= j_best:
                 prev, t = t, t * step
                 continue
+            if (
+                dominant is not None
+                and ex(t) > 0.0
+                and prev in excesses
+                and ex(prev) > 0.0
+                and dominant(planned(t)[0]) != dominant(planned(prev)[0])
+            ):
+                # Another limit takes over between two infeasible grid points: a window
+                # where neither binds may lie between (narrower than the grid step).
+                lo3, hi3 = sorted((prev, t))
+                res = minimize_scalar(ex, bounds=(lo3, hi3), method="bounded",
+                                      options={"xatol": 1e-9 * lo3})  # fmt: skip
+                tm = float(res.x)
+                if ex(tm) <= 0.0:
+                    for a_, b_ in ((lo3, tm), (tm, hi3)):
+                        r = brentq(ex, a_, b_, xtol=_TF_RTOL * a_, rtol=4 * np.finfo(float).eps)
+                        k = 0
+                        while ex(r) > 0.0 and k < 8:  # onto the feasible side, towards tm
+                            r = r + (tm - r) * 4.0**k * 4.0 * _TF_RTOL
+                            k += 1
+                        cands.append(r if ex(r) <= 0.0 else tm)
+                    break
             if ex(t) <= 0.0:
                 if ex(prev) > 0.0:
                     lo, hi = (prev, t) if prev < t else (t, prev)
