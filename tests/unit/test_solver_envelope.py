@@ -422,10 +422,12 @@ def test_envelope_on_a_long_haul_flight() -> None:
     assert "max_climb_speed_m_s" in sol.binding_limits
 
 
-def test_vanishing_drag_free_time_no_overflow() -> None:
+@pytest.mark.parametrize("kd", [1e-300, 5e-324])
+def test_vanishing_drag_free_time_no_overflow(kd: float) -> None:
     # kd = 1e-300: Theorem 3's 2 m / kd overflowed to inf and the long-haul check then raised
-    # a RuntimeWarning (found by a longer random run; it predates the envelope)
-    veh = Vehicle(1.0, 1e-300, 1.0, NED)
+    # a RuntimeWarning; kd = 5e-324: kd / m underflowed to 0 and divided by zero (found by
+    # longer random runs; both predate the envelope)
+    veh = Vehicle(1.0, kd, 1.0, NED)
     start, goal = BoundaryState((0.0, 0.0, 0.0)), BoundaryState((3.0, 0.0, 0.0), (0.0, 0.0, 1e-3))
     assert solve(start, goal, veh).status == "ok"
     sol = solve(start, goal, veh, limits=Limits(max_horizontal_acceleration_m_s2=1.0))

@@ -629,7 +629,7 @@ class _Case:
         alpha = kd / m
         ge = self.geff(kd)
         den = m * m * (ge[0] ** 2 + ge[1] ** 2 + ge[2] ** 2) + 2.0 * self.ci
-        if den <= 0.0:
+        if den <= 0.0 or alpha == 0.0:  # (a subnormal kd underflows to alpha = 0)
             return None
         b2 = 0.0
         for i in range(3):
@@ -1077,7 +1077,7 @@ def _fast_free(
     s0, s1, s2 = _moment_sums(p0, v0, pf, vf)
     m2c = m * m / c
     qa, qb, qd = 2.0 * m2c * s2, 12.0 * m2c * s1, 18.0 * m2c * s0
-    if kd > 0.0 and method == "auto":
+    if kd / m > 0.0 and method == "auto":  # (kd = 5e-324 underflows to alpha = 0)
         # Theorem 3's duration: a long flight may qualify for the long-haul approximation.
         alpha = kd / m
         b2 = 0.0
