@@ -524,3 +524,24 @@ def test_narrow_window_between_two_limits_is_found() -> None:
     env = dense_envelope(sol.trajectory)
     for k, v in lim.items():
         assert env[k] <= v * (1 + 1e-9), k
+
+
+def test_limit_search_flies_long_haul_only_where_it_qualifies() -> None:
+    # the free optimum (Q = 86) qualifies for the long-haul approximation, the limit-binding
+    # duration (Q = 17) does not (defect above 1e-9 of the flight): the search must plan it
+    # exactly, as "auto" would at that duration (a longer random run found a long-haul
+    # answer 2e-9 dearer than the exact plan of the same duration)
+    start = BoundaryState((-0.001, 0.0, 0.0), (0.076, 0.0, 0.0))
+    goal = BoundaryState((0.0, 0.0, 0.0), (0.099, 0.0, 0.0))
+    veh = Vehicle(1.0, 1000.0, 0.0, ENU)
+    free = solve(start, goal, veh)
+    assert free.method == "long_haul"
+    lim = Limits(
+        max_horizontal_acceleration_m_s2=0.5 * free.trajectory.max_horizontal_acceleration()[0]
+    )
+    sol = solve(start, goal, veh, limits=lim)
+    assert sol.status == "limit_binding"
+    assert sol.method == "exact"
+    fixed = solve(start, goal, veh, duration_s=sol.duration_s)
+    assert fixed.method == "exact"
+    assert sol.cost == pytest.approx(fixed.cost, rel=1e-14)

@@ -1178,8 +1178,9 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
     def plan(t: float) -> tuple[Trajectory, float, float, float, float]:
         # A limit search may leave the range where the approximation applies: under "auto"
         # the exact solution takes over there (the trajectory says which was used).
+        # (and where its defect is not negligible: the same test as at the optimum)
         if method == "exact" or (
-            problem.method == "auto" and case.kd(t) * t < LONG_HAUL_MIN_Q * case.m
+            problem.method == "auto" and (t != tf and not _long_haul_ok(case, problem, t))
         ):
             tr, c, kd = case.exact_trajectory(t, problem)
             return tr, c, kd, 0.0, 0.0
