@@ -46,8 +46,10 @@ __all__ = [
     "PEAK_METHODS",
     "Limits",
     "dominant_limit",
+    "limit_excess",
     "max_excess",
     "search_excess",
+    "search_excess_argmax",
 ]
 
 #: A peak respects its limit if peak <= limit * (1 + RESPECT_RTOL): 0, strictly (a plan
@@ -217,17 +219,24 @@ def max_excess(items: list[tuple[str, float]], trajectory: Trajectory) -> float:
 
 
 def dominant_limit(items: list[tuple[str, float]], trajectory: Trajectory) -> str:
-    """The name of the limit with the largest exact excess (memoised peaks: cheap after a
-    :func:`search_excess` of the same trajectory, apart from the speed peaks it skipped)."""
-    best, name = -math.inf, ""
-    for n, lim in items:
-        e = getattr(trajectory, PEAK_METHODS[n])()[0] / lim
-        if e > best:
-            best, name = e, n
-    return name
+    """The limit that sets :func:`search_excess` (the largest exact excess where it is
+    positive); memoised peaks and bounds make it free after a search_excess."""
+    return search_excess_argmax(items, trajectory)[1]
+
+
+def limit_excess(name: str, lim: float, trajectory: Trajectory) -> float:
+    """One limit's exact excess, peak / lim - 1 - RESPECT_RTOL."""
+    return float(getattr(trajectory, PEAK_METHODS[name])()[0] / lim - 1.0 - RESPECT_RTOL)
 
 
 def search_excess(items: list[tuple[str, float]], trajectory: Trajectory) -> float:
+    """See :func:`search_excess_argmax`."""
+    return search_excess_argmax(items, trajectory)[0]
+
+
+def search_excess_argmax(
+    items: list[tuple[str, float]], trajectory: Trajectory
+) -> tuple[float, str]:
     """A stand-in for :func:`max_excess` with the same sign everywhere, for root finding.
 
     A speed-type limit whose cheap upper bound (``Trajectory.speed_upper_bounds``) is
@@ -236,15 +245,18 @@ def search_excess(items: list[tuple[str, float]], trajectory: Trajectory) -> flo
     holds, and it equals the exact excess wherever it is positive or where no bound helps:
     its zero crossings are those of :func:`max_excess`.
     """
-    e = -math.inf
+    e, which = -math.inf, ""
     for name, lim in items:
         if name in SPEED_LIMITS:
             b = _bound_excess(trajectory, name, lim)
             if b < 0.0:
-                e = max(e, b)
+                if b > e:
+                    e, which = b, name
                 continue
-        e = max(e, getattr(trajectory, PEAK_METHODS[name])()[0] / lim - 1.0 - RESPECT_RTOL)
-    return e
+        x = getattr(trajectory, PEAK_METHODS[name])()[0] / lim - 1.0 - RESPECT_RTOL
+        if x > e:
+            e, which = x, name
+    return e, which
 
 
 def _bound_excess(trajectory: Trajectory, name: str, lim: float) -> float:

@@ -23,6 +23,7 @@ from mavtraj.solver._limits import (
     SPEED_LIMITS,
     Limits,
     dominant_limit,
+    limit_excess,
     search_excess,
 )
 from mavtraj.solver._trajectory import FloatArray, Trajectory
@@ -1218,6 +1219,9 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
         def dominant(tr: Trajectory) -> str:
             return dominant_limit(items, tr)
 
+        minima = case.exact_local_minima() if method == "exact" else []
+        lowest = min([tf, *minima])
+
         found = _cheapest_feasible(
             tf,
             plan,
@@ -1226,12 +1230,14 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
             lower_bound=lower_bound,
             floor=floor,
             dominant=dominant if len(items) > 1 else None,
+            lowest_minimum=lowest,
+            items=items,
         )
         iterations += found[1]
         # J*(tf) can have a second local minimum: the cheapest feasible duration may lie
         # near that one instead (found by the verification: a dive that avoids a climb)
         if method == "exact" and problem.method != "long_haul":
-            for t_m in case.exact_local_minima():
+            for t_m in minima:
                 if abs(t_m - tf) <= 1e-9 * tf:
                     continue
                 iterations += 1
@@ -1246,6 +1252,8 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
                         lower_bound=lower_bound,
                         floor=floor,
                         dominant=dominant if len(items) > 1 else None,
+                        lowest_minimum=lowest,
+                        items=items,
                     )
                 iterations += other[1]
                 if other[0] is not None and (
@@ -1424,6 +1432,8 @@ def _cheapest_feasible(
     lower_bound: Any = None,
     floor: float = 0.0,
     dominant: Any = None,
+    lowest_minimum: float = 0.0,
+    items: list[tuple[str, float]] | None = None,
 ) -> tuple[float | None, int]:
     """The cheapest duration whose plan respects the limits, near the infeasible optimum.
 
@@ -1465,6 +1475,7 @@ def _cheapest_feasible(
     def cost(t: float) -> float:
         return float(planned(t)[1])
 
+    limit_of = dict(items) if items is not None else {}
     cands: list[float] = []
     for step, limit in ((_SCAN_RATIO, _MAX_STRETCH), (1.0 / _SCAN_RATIO, 1.0 / _MAX_SHRINK)):
         if step < 1.0 and not downward:
@@ -1475,6 +1486,10 @@ def _cheapest_feasible(
         prev, t = tf_opt, tf_opt * step
         while (t <= tf_opt * limit) if step > 1.0 else (t >= max(tf_opt * limit, floor)):
             if step < 1.0 and cost(t) >= j_best:
+                if t < lowest_minimum:
+                    # below J's lowest local minimum J only rises as t falls (J' < 0
+                    # there; J -> inf as t -> 0): nothing shorter can be cheaper
+                    break
                 prev, t = t, t * step
                 continue
             if (
@@ -1485,11 +1500,22 @@ def _cheapest_feasible(
                 and dominant(planned(t)[0]) != dominant(planned(prev)[0])
             ):
                 # Another limit takes over between two infeasible grid points: a window
-                # where neither binds may lie between (narrower than the grid step).
+                # where neither binds may lie between (narrower than the grid step), around
+                # where their excesses cross (the lowest point of their maximum).
                 lo3, hi3 = sorted((prev, t))
-                res = minimize_scalar(ex, bounds=(lo3, hi3), method="bounded",
-                                      options={"xatol": 1e-9 * lo3})  # fmt: skip
-                tm = float(res.x)
+                na, nb = dominant(planned(lo3)[0]), dominant(planned(hi3)[0])
+                la, lb_ = limit_of[na], limit_of[nb]
+
+                def gap(
+                    u: float, na: str = na, nb: str = nb, la: float = la, lb_: float = lb_
+                ) -> float:
+                    tr = planned(u)[0]
+                    return limit_excess(na, la, tr) - limit_excess(nb, lb_, tr)
+
+                g_lo, g_hi = gap(lo3), gap(hi3)
+                tm = lo3
+                if g_lo > 0.0 > g_hi or g_lo < 0.0 < g_hi:
+                    tm = float(brentq(gap, lo3, hi3, xtol=1e-12 * lo3, rtol=1e-12))
                 if ex(tm) <= 0.0:
                     for a_, b_ in ((lo3, tm), (tm, hi3)):
                         r = brentq(ex, a_, b_, xtol=_TF_RTOL * a_, rtol=4 * np.finfo(float).eps)
