@@ -5,6 +5,7 @@ given by ``Vehicle.gravity_m_s2``.
 """
 
 from mavtraj.solver._batch import BatchSolution, solve_many
+from mavtraj.solver._limits import Limits
 from mavtraj.solver._route import (
     RouteCost,
     RouteLimit,
@@ -25,6 +26,7 @@ __all__ = [
     "AeroDrag",
     "BatchSolution",
     "BoundaryState",
+    "Limits",
     "Problem",
     "RouteCost",
     "RouteLimit",

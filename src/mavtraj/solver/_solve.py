@@ -1,4 +1,8 @@
-"""solve(): fixed or optimal free final time, exact or long-haul, with speed and thrust limits."""
+"""solve(): fixed or optimal free final time, exact or long-haul, within a flight envelope.
+
+The envelope (:class:`~mavtraj.solver.Limits`): speed, thrust and tilt, and the autopilots'
+horizontal / climb / descent speeds and horizontal / up / down accelerations.
+"""
 
 from __future__ import annotations
 
@@ -14,6 +18,14 @@ from scipy.optimize import brentq, minimize_scalar
 from mavtraj.errors import InvalidInputError
 from mavtraj.solver import _kernel
 from mavtraj.solver._kernel import ExactAxes, exact_axes, exact_hamiltonian_dt
+from mavtraj.solver._limits import (
+    LIMIT_UNITS,
+    SPEED_LIMITS,
+    Limits,
+    dominant_limit,
+    limit_excess,
+    search_excess,
+)
 from mavtraj.solver._trajectory import FloatArray, Trajectory
 from mavtraj.solver._types import AeroDrag, BoundaryState, Vec3, Vehicle, finite_float
 
@@ -57,6 +69,18 @@ class Problem:
     method: Method = "auto"
     long_haul_tol_m: float = LONG_HAUL_TOL_M
     max_tilt_deg: float | None = None
+    # The autopilots' envelope (see mavtraj.solver.Limits; vertical = along gravity).
+    max_horizontal_speed_m_s: float | None = None
+    max_climb_speed_m_s: float | None = None
+    max_descent_speed_m_s: float | None = None
+    max_horizontal_acceleration_m_s2: float | None = None
+    max_up_acceleration_m_s2: float | None = None
+    max_down_acceleration_m_s2: float | None = None
+
+    @property
+    def limits(self) -> Limits:
+        """Every limit of this problem as one :class:`Limits`."""
+        return Limits(**{name: getattr(self, name) for name in _LIMIT_FIELDS})
 
     def __repr__(self) -> str:
         args = [repr(self.start), repr(self.goal), repr(self.vehicle)]
@@ -64,6 +88,9 @@ class Problem:
             v = getattr(self, name)
             if v is not None:
                 args.append(f"{name}={v!r}")
+        env = {n: getattr(self, n) for n in _ENVELOPE_FIELDS if getattr(self, n) is not None}
+        if env:
+            args.append("limits=Limits(" + ", ".join(f"{k}={v!r}" for k, v in env.items()) + ")")
         if self.method != "auto":
             args.append(f"method={self.method!r}")
         if self.long_haul_tol_m != LONG_HAUL_TOL_M:
@@ -99,6 +126,7 @@ class Problem:
             "max_speed_m_s": self.max_speed_m_s,
             "max_thrust_n": self.max_thrust_n,
             "max_tilt_deg": self.max_tilt_deg,
+            **{name: getattr(self, name) for name in _ENVELOPE_FIELDS},
             "method": self.method,
             "long_haul_tol_m": self.long_haul_tol_m,
         }
@@ -118,11 +146,13 @@ class Problem:
                 max_tilt_deg=d.get("max_tilt_deg"),
                 method=d.get("method", "auto"),
                 long_haul_tol_m=d.get("long_haul_tol_m", LONG_HAUL_TOL_M),
+                **{name: d.get(name) for name in _ENVELOPE_FIELDS},
             )
         except (KeyError, TypeError) as exc:
             raise InvalidInputError(f"malformed problem description: {exc}") from None
 
     def solve(self) -> Solution:
+        env = {n: getattr(self, n) for n in _ENVELOPE_FIELDS if getattr(self, n) is not None}
         return solve(
             self.start,
             self.goal,
@@ -131,17 +161,36 @@ class Problem:
             max_speed_m_s=self.max_speed_m_s,
             max_thrust_n=self.max_thrust_n,
             max_tilt_deg=self.max_tilt_deg,
+            limits=Limits(**env) if env else None,
             method=self.method,
             long_haul_tol_m=self.long_haul_tol_m,
         )
+
+
+#: The limits a Problem carries: the original three, then the envelope's six.
+_ENVELOPE_FIELDS: tuple[str, ...] = (
+    "max_horizontal_speed_m_s",
+    "max_climb_speed_m_s",
+    "max_descent_speed_m_s",
+    "max_horizontal_acceleration_m_s2",
+    "max_up_acceleration_m_s2",
+    "max_down_acceleration_m_s2",
+)
+_LIMIT_FIELDS: tuple[str, ...] = (
+    "max_speed_m_s",
+    "max_thrust_n",
+    "max_tilt_deg",
+    *_ENVELOPE_FIELDS,
+)
 
 
 class Solution:
     """What a solve found. ``status`` says what happened; ``trajectory`` is None if infeasible.
 
     status: ``"ok"`` (optimal, or the fixed duration asked for, limits respected),
-    ``"limit_binding"`` (the optimum broke a limit: this is the shortest duration that
-    respects it), ``"infeasible"`` (no plan: see ``message``).
+    ``"limit_binding"`` (the optimum broke a limit: this is the cheapest duration that
+    respects them all; ``binding_limits`` names the limits at their bound),
+    ``"infeasible"`` (no plan: ``message`` names the limit and its value).
 
     Attributes: duration_s [s]; cost J (including C_I * duration); method ("exact" or
     "long_haul"); drag_kg_s (the kd used); characteristic_q (Q = kd tf / m);
@@ -152,6 +201,7 @@ class Solution:
     __slots__ = (
         "_args",
         "_problem",
+        "binding_limits",
         "boundary_defect_m",
         "boundary_defect_m_s",
         "characteristic_q",
@@ -183,8 +233,10 @@ class Solution:
         solve_time_s: float = 0.0,
         iterations: int = 0,
         extra: dict[str, float] | None = None,
+        binding_limits: tuple[str, ...] = (),
     ) -> None:
         self.status = status
+        self.binding_limits = binding_limits
         # The problem is built on first access: a single solve is cheaper without it.
         if isinstance(problem, Problem):
             self._problem: Problem | None = problem
@@ -223,6 +275,7 @@ class Solution:
         "message": "",
         "iterations": 0,
         "_problem": None,
+        "binding_limits": (),
     }
 
     def __getattr__(self, name: str) -> Any:
@@ -290,13 +343,26 @@ class Solution:
             "boundary_defect_m_s": self.boundary_defect_m_s,
             "solve_time_s": self.solve_time_s,
         }
+        out["binding_limits"] = list(self.binding_limits)
         if self.trajectory is not None:
-            vmax, tv = self.trajectory.max_speed()
-            tmax, tt = self.trajectory.max_thrust()
-            amax, ta = self.trajectory.max_acceleration()
-            if any(self.trajectory.vehicle.gravity_m_s2):
-                tilt, ttilt = self.trajectory.max_tilt()
+            tr = self.trajectory
+            vmax, tv = tr.max_speed()
+            tmax, tt = tr.max_thrust()
+            amax, ta = tr.max_acceleration()
+            if any(tr.vehicle.gravity_m_s2):
+                tilt, ttilt = tr.max_tilt()
                 out.update(max_tilt_deg=tilt, t_max_tilt_s=ttilt)
+                for key, fn in (
+                    ("max_horizontal_speed_m_s", tr.max_horizontal_speed),
+                    ("max_climb_speed_m_s", tr.max_climb_speed),
+                    ("max_descent_speed_m_s", tr.max_descent_speed),
+                    ("max_horizontal_acceleration_m_s2", tr.max_horizontal_acceleration),
+                    ("max_up_acceleration_m_s2", tr.max_up_acceleration),
+                    ("max_down_acceleration_m_s2", tr.max_down_acceleration),
+                ):
+                    val, when = fn()
+                    out[key] = val
+                    out["t_" + key.rsplit("_m_s", 1)[0] + "_s"] = when
             out.update(
                 max_speed_m_s=vmax,
                 t_max_speed_s=tv,
@@ -307,6 +373,10 @@ class Solution:
             )
         out.update(self.extra)
         out["problem"] = self.problem.to_dict()
+        # strict JSON: an unknown number (an infeasible plan's duration, cost) is null
+        for k, v in out.items():
+            if isinstance(v, float) and not math.isfinite(v):
+                out[k] = None
         return out
 
     def to_json(self) -> str:
@@ -318,12 +388,21 @@ class Solution:
 class _ExactBuilder:
     """Builds the exact trajectory's coefficient matrix on first use (see _trajectory)."""
 
-    __slots__ = ("ax", "g", "kd", "m", "p0", "tf", "v0")
+    __slots__ = ("ax", "g", "kd", "m", "p0", "tf", "v0", "vf")
 
     def __init__(
-        self, ax: ExactAxes, p0: Vec3, v0: Vec3, m: float, kd: float, tf: float, g: Vec3
+        self,
+        ax: ExactAxes,
+        p0: Vec3,
+        v0: Vec3,
+        m: float,
+        kd: float,
+        tf: float,
+        g: Vec3,
+        vf: Vec3 = (0.0, 0.0, 0.0),
     ) -> None:
         self.ax, self.p0, self.v0, self.m, self.kd, self.tf, self.g = ax, p0, v0, m, kd, tf, g
+        self.vf = vf
 
     def thrust_ends(self) -> tuple[Vec3, Vec3]:
         """T(0) and T(tf) straight from the multipliers: u(0) = mu2(0)/m, u(tf) = lam2/m."""
@@ -334,6 +413,20 @@ class _ExactBuilder:
         t0 = tuple((a * l1[i] + e * l2[i]) / m - m * g[i] for i in range(3))
         t1 = tuple(l2[i] / m - m * g[i] for i in range(3))
         return (t0[0], t0[1], t0[2]), (t1[0], t1[1], t1[2])
+
+    def accel_ends(self) -> tuple[Vec3, Vec3]:
+        """dv/dt at 0 and tf: (u - kd v)/m with u(0), u(tf) as in :meth:`thrust_ends` and
+        v the boundary velocities (which the exact solution meets)."""
+        ax, m = self.ax, self.m
+        a = ax.f1q * self.tf
+        e = math.exp(-ax.q)
+        l1, l2 = ax.lam1, ax.lam2
+        alpha = ax.alpha
+        v0, vf = self.v0, self.vf
+        m2 = m * m
+        a0 = tuple((a * l1[i] + e * l2[i]) / m2 - alpha * v0[i] for i in range(3))
+        a1 = tuple(l2[i] / m2 - alpha * vf[i] for i in range(3))
+        return (a0[0], a0[1], a0[2]), (a1[0], a1[1], a1[2])
 
     def __call__(self) -> FloatArray:
         ax, m, kd, tf = self.ax, self.m, self.kd, self.tf
@@ -372,23 +465,29 @@ class _ExactBuilder:
                 break
             n += 1
         n += 2
-        c = np.zeros((n, 12))
-        u = (tf * ax.f1q * lam1 + math.exp(-q) * lam2) / m
-        v = v0a.copy()
-        p = p0a.copy()
-        kick = tf * lam1 / m
+        # In plain floats (3-vectors: the interpreter beats numpy's per-call overhead); the
+        # same operations in the same order as elementwise numpy, so the same bits.
+        tfq = tf * ax.f1q
+        e = math.exp(-q)
+        l1, l2 = ax.lam1, ax.lam2
+        u = [(tfq * l1[i] + e * l2[i]) / m for i in range(3)]
+        v = list(self.v0)
+        p = list(self.p0)
+        kick = [tf * l1[i] / m for i in range(3)]
+        rows = []
         for k in range(n):
-            c[k, 0:3] = p
-            c[k, 3:6] = v
-            c[k, 9:12] = u
+            rows.append([*p, *v, 0.0, 0.0, 0.0, *u])
+            k1 = k + 1
+            kk = kick if k == 0 else (0.0, 0.0, 0.0)
             p, v, u = (
-                tf * v / (k + 1),
-                (tf * u / m - q * v) / (k + 1),
-                (q * u - (kick if k == 0 else 0.0)) / (k + 1),
+                [tf * v[i] / k1 for i in range(3)],
+                [(tf * u[i] / m - q * v[i]) / k1 for i in range(3)],
+                [(q * u[i] - kk[i]) / k1 for i in range(3)],
             )
+        c = np.array(rows)
         # acceleration dv/dt = (1/tf) dV/ds; thrust T = u - m g
-        kk = np.arange(1, n, dtype=np.float64)[:, None]
-        c[:-1, 6:9] = kk * c[1:, 3:6] / tf
+        kk_col = np.arange(1, n, dtype=np.float64)[:, None]
+        c[:-1, 6:9] = kk_col * c[1:, 3:6] / tf
         c[0, 9:12] -= m * gea
         return c
 
@@ -443,7 +542,7 @@ class _Case:
         ax, cost, kd, ge = self.exact(tf)
         traj = Trajectory(
             "exp" if ax.q >= 1.0 else "poly",
-            _ExactBuilder(ax, self.p0, self.v0, self.m, kd, tf, ge),
+            _ExactBuilder(ax, self.p0, self.v0, self.m, kd, tf, ge, self.vf),
             ax.alpha,
             tf,
             kd,
@@ -544,13 +643,15 @@ class _Case:
         alpha = kd / m
         ge = self.geff(kd)
         den = m * m * (ge[0] ** 2 + ge[1] ** 2 + ge[2] ** 2) + 2.0 * self.ci
-        if den <= 0.0:
+        if den <= 0.0 or alpha == 0.0:  # (a subnormal kd underflows to alpha = 0)
             return None
         b2 = 0.0
         for i in range(3):
             b = self.dp[i] - (self.vf[i] + self.v0[i]) / alpha
             b2 += b * b
-        return 2.0 / alpha + kd * math.sqrt(b2 / den)
+        t3 = 2.0 / alpha + kd * math.sqrt(b2 / den)
+        # a vanishing kd (1e-300) makes 2/alpha overflow: no long-haul duration then
+        return t3 if math.isfinite(t3) else None
 
     def is_trivial(self) -> bool:
         return self.dist == 0.0 and self.v0 == (0.0, 0.0, 0.0) and self.vf == (0.0, 0.0, 0.0)
@@ -588,6 +689,23 @@ class _Case:
         if tf is None:
             return None, n, "no finite optimal duration found (dJ/dtf does not change sign)"
         return tf, n, ""
+
+    def exact_local_minima(self) -> list[float]:
+        """Every local minimum of the exact J(tf) the free-time search starts from (one, or
+        two where J*(tf) has two): a limit search must look around each."""
+        seeds = self.drag_free_seeds()
+        if self.veh.aero is not None:
+            return [self.minimize_cost(self.exact_cost, seed)[0] for seed in seeds]
+        kd = self.veh.drag_kg_s
+        c = self.hover_rate(self.geff(kd))
+        if c <= 0.0 or len(seeds) < 2:
+            return []
+        out: list[float] = []
+        for seed in seeds:
+            tf, _ = _best_exact_root(self.p0, self.v0, self.pf, self.vf, self.m, kd, c, [seed])
+            if tf is not None:
+                out.append(tf)
+        return out
 
     def minimize_cost(self, cost_fn: Any, guess: float) -> tuple[float, int]:
         """Bounded Brent minimisation of J(tf) around ``guess`` (used when kd depends on tf)."""
@@ -752,6 +870,7 @@ def solve(
     max_speed_m_s: float | None = None,
     max_thrust_n: float | None = None,
     max_tilt_deg: float | None = None,
+    limits: Limits | None = None,
     method: Method = "auto",
     long_haul_tol_m: float = LONG_HAUL_TOL_M,
 ) -> Solution:
@@ -766,6 +885,12 @@ def solve(
         max_thrust_n: thrust-magnitude limit, handled like the speed limit.
         max_tilt_deg: limit on the thrust's angle from "up" (against gravity) [deg], in
             (0, 90): the attitude a multirotor needs; handled like the speed limit.
+        limits: a :class:`~mavtraj.solver.Limits` with any of the above and the autopilots'
+            envelope: horizontal / climb / descent speed, horizontal / up / down kinematic
+            acceleration (vertical = along gravity), each handled like the speed limit
+            (the optimum if it respects them all, else the cheapest duration that does,
+            status ``"limit_binding"``, ``Solution.binding_limits`` naming the ones at their
+            bound). A limit given both here and as a keyword is an input error.
         method: ``"exact"`` (Theorems 1-2), ``"long_haul"`` (Approximation 1, Theorem 3) or
             ``"auto"``: long-haul where its boundary defect is below ``long_haul_tol_m``.
 
@@ -778,6 +903,7 @@ def solve(
         max_speed_m_s is None
         and max_thrust_n is None
         and max_tilt_deg is None
+        and limits is None
         and (method == "auto" or method == "exact")
         and type(start) is BoundaryState
         and type(goal) is BoundaryState
@@ -795,6 +921,43 @@ def solve(
             kd = vehicle.drag_kg_s
             if method == "exact" or kd * tf < LONG_HAUL_MIN_Q * m:
                 return _fast_exact(start, goal, vehicle, tf, m, kd, method, t_start)
+    if (
+        duration_s is None
+        and type(limits) is Limits
+        and max_speed_m_s is None
+        and max_thrust_n is None
+        and max_tilt_deg is None
+        and (method == "auto" or method == "exact")
+        and type(start) is BoundaryState
+        and type(goal) is BoundaryState
+        and type(vehicle) is Vehicle
+        and vehicle.aero is None
+        and long_haul_tol_m == LONG_HAUL_TOL_M
+    ):
+        # Free time within an envelope: the optimum, if it respects every limit (checked on
+        # cheap bounds and end-point peaks first), is the answer.
+        limits.check_vehicle(vehicle.gravity_m_s2, "solve.limits")
+        items = limits.items()
+        fast = _fast_free(start, goal, vehicle, method, t_start)
+        if (
+            fast is not None
+            and fast.trajectory is not None
+            and (not items or search_excess(items, fast.trajectory) <= 0.0)
+        ):
+            fast._args = (
+                start,
+                goal,
+                vehicle,
+                None,
+                limits.max_speed_m_s,
+                limits.max_thrust_n,
+                method,
+                LONG_HAUL_TOL_M,
+                limits.max_tilt_deg,
+                *(getattr(limits, n) for n in _ENVELOPE_FIELDS),
+            )
+            fast.solve_time_s = time.perf_counter() - t_start
+            return fast
     if not isinstance(start, BoundaryState):
         raise InvalidInputError(f"solve.start must be a BoundaryState, got {start!r}")
     if not isinstance(goal, BoundaryState):
@@ -812,6 +975,22 @@ def solve(
             raise InvalidInputError(
                 "solve.max_tilt_deg needs gravity to define 'up': Vehicle.gravity_m_s2 is zero"
             )
+    env: dict[str, float | None] = dict.fromkeys(_ENVELOPE_FIELDS)
+    if limits is not None:
+        if not isinstance(limits, Limits):
+            raise InvalidInputError(f"solve.limits must be a Limits or None, got {limits!r}")
+        limits.check_vehicle(vehicle.gravity_m_s2, "solve.limits")
+        for name, kw in (("max_speed_m_s", vmax), ("max_thrust_n", tmax), ("max_tilt_deg", tilt)):
+            lv = getattr(limits, name)
+            if lv is not None and kw is not None:
+                raise InvalidInputError(
+                    f"solve.{name}={kw!r} and solve.limits.{name}={lv!r} both given: give one"
+                )
+        vmax = vmax if limits.max_speed_m_s is None else limits.max_speed_m_s
+        tmax = tmax if limits.max_thrust_n is None else limits.max_thrust_n
+        tilt = tilt if limits.max_tilt_deg is None else limits.max_tilt_deg
+        for name in _ENVELOPE_FIELDS:
+            env[name] = getattr(limits, name)
     tol = _opt_float("long_haul_tol_m", long_haul_tol_m)
     if method not in ("auto", "exact", "long_haul"):
         raise InvalidInputError(
@@ -827,6 +1006,7 @@ def solve(
         method,
         LONG_HAUL_TOL_M if tol is None else tol,
         tilt,
+        **env,
     )
     case = _Case(start, goal, vehicle)
     return _solve_general(case, problem, t_start)
@@ -877,7 +1057,9 @@ def _fast_exact_solution(
 ) -> Solution:
     traj = Trajectory(
         "exp" if ax.q >= 1.0 else "poly",
-        _ExactBuilder(ax, start.position_m, start.velocity_m_s, vehicle.mass_kg, kd, tf, g),
+        _ExactBuilder(
+            ax, start.position_m, start.velocity_m_s, vehicle.mass_kg, kd, tf, g, goal.velocity_m_s
+        ),
         ax.alpha,
         tf,
         kd,
@@ -909,7 +1091,7 @@ def _fast_free(
     s0, s1, s2 = _moment_sums(p0, v0, pf, vf)
     m2c = m * m / c
     qa, qb, qd = 2.0 * m2c * s2, 12.0 * m2c * s1, 18.0 * m2c * s0
-    if kd > 0.0 and method == "auto":
+    if kd / m > 0.0 and method == "auto":  # (kd = 5e-324 underflows to alpha = 0)
         # Theorem 3's duration: a long flight may qualify for the long-haul approximation.
         alpha = kd / m
         b2 = 0.0
@@ -952,17 +1134,42 @@ def _infeasible(
     )
 
 
-def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
-    vmax, tmax, tilt = problem.max_speed_m_s, problem.max_thrust_n, problem.max_tilt_deg
-    for name, v in (("start", case.v0), ("goal", case.vf)):
+def _boundary_speed_checks(case: _Case, problem: Problem) -> str:
+    """Why a speed limit is infeasible outright (below a boundary velocity's part), or ''."""
+    g = case.g
+    up: tuple[float, ...] | None = None
+    if any(g):
+        gm = max(abs(x) for x in g)  # scaled first: a tiny (even subnormal) g has a norm
+        gs = tuple(x / gm for x in g)
+        n = math.sqrt(gs[0] ** 2 + gs[1] ** 2 + gs[2] ** 2)
+        up = tuple(-x / n for x in gs)
+    for end, v in (("start", case.v0), ("goal", case.vf)):
         speed = math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
-        if vmax is not None and speed > vmax:
-            return _infeasible(
-                problem,
-                f"max_speed_m_s={vmax!r} is below the {name} speed "
-                f"{speed!r} m/s: no trajectory can respect it",
-                t_start,
-            )
+        parts: list[tuple[str, str, float]] = [("max_speed_m_s", "speed", speed)]
+        if up is not None:
+            w = v[0] * up[0] + v[1] * up[1] + v[2] * up[2]
+            h = math.sqrt(max(0.0, sum((v[i] - w * up[i]) ** 2 for i in range(3))))
+            parts += [
+                ("max_horizontal_speed_m_s", "horizontal speed", h),
+                ("max_climb_speed_m_s", "climb speed", w),
+                ("max_descent_speed_m_s", "descent speed", -w),
+            ]
+        for name, what, val in parts:
+            lim = getattr(problem, name)
+            if lim is not None and val > lim:
+                return (
+                    f"{name}={lim!r} is below the {end} {what} "
+                    f"{val!r} m/s: no trajectory can respect it"
+                )
+    return ""
+
+
+def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
+    limits = problem.limits
+    items = limits.items()
+    why = _boundary_speed_checks(case, problem) if items else ""
+    if why:
+        return _infeasible(problem, why, t_start)
 
     # 1. Which method, and the unconstrained duration.
     iterations = 0
@@ -985,8 +1192,9 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
     def plan(t: float) -> tuple[Trajectory, float, float, float, float]:
         # A limit search may leave the range where the approximation applies: under "auto"
         # the exact solution takes over there (the trajectory says which was used).
+        # (and where its defect is not negligible: the same test as at the optimum)
         if method == "exact" or (
-            problem.method == "auto" and case.kd(t) * t < LONG_HAUL_MIN_Q * case.m
+            problem.method == "auto" and (t != tf and not _long_haul_ok(case, problem, t))
         ):
             tr, c, kd = case.exact_trajectory(t, problem)
             return tr, c, kd, 0.0, 0.0
@@ -995,47 +1203,94 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
     traj, cost, kd, dm, dms = plan(tf)
     status: Status = "ok"
     message = ""
-    if vmax is not None or tmax is not None or tilt is not None:
+    binding: tuple[str, ...] = ()
+    if items and search_excess(items, traj) > 0.0:  # (the sign of max_excess, cheaper)
+        broken = limits.violations(traj)
+        if problem.duration_s is not None:
+            return _infeasible(
+                problem,
+                f"the fixed duration_s={tf!r} breaks the limit {', '.join(broken)} "
+                f"({limits.describe(traj, broken)}); leave duration_s free to stretch it",
+                t_start,
+                tf,
+                method,
+            )
+        # Remark 3: a longer flight is slower, so a speed limit alone only stretches; the
+        # others (thrust, tilt, accelerations, and the horizontal / vertical parts of the
+        # velocity, e.g. a climb that a short dive avoids) may be met by a shorter flight.
+        downward = any(name != "max_speed_m_s" for name, _ in items)
+
+        # cheap first: the end-point limits (accelerations, thrust, tilt), then speeds, whose
+        # exact peaks are needed only where their cheap bounds do not clear them
+        order = sorted(items, key=lambda it: it[0] in SPEED_LIMITS)
 
         def excess(tr: Trajectory) -> float:
-            e = -math.inf
-            if vmax is not None:
-                e = max(e, tr.max_speed()[0] / vmax - 1.0)
-            if tmax is not None:
-                e = max(e, tr.max_thrust()[0] / tmax - 1.0)
-            if tilt is not None:
-                e = max(e, tr.max_tilt()[0] / tilt - 1.0)
-            return e
+            return search_excess(order, tr)
 
-        if excess(traj) > 0.0:
-            if problem.duration_s is not None:
-                return _infeasible(
-                    problem,
-                    f"the fixed duration_s={tf!r} breaks the limit "
-                    f"({_limit_text(traj, problem)}); leave duration_s free to stretch it",
-                    t_start,
-                    tf,
-                    method,
-                )
-            found = _cheapest_feasible(
-                tf, plan, excess, downward=tmax is not None or tilt is not None
+        lower_bound, floor = _kinematic_bounds(case, items, problem.long_haul_tol_m)
+
+        def dominant(tr: Trajectory) -> str:
+            return dominant_limit(items, tr)
+
+        minima = case.exact_local_minima() if method == "exact" else []
+        lowest = min([tf, *minima])
+
+        found = _cheapest_feasible(
+            tf,
+            plan,
+            excess,
+            downward=downward,
+            lower_bound=lower_bound,
+            floor=floor,
+            dominant=dominant if len(items) > 1 else None,
+            lowest_minimum=lowest,
+            items=items,
+        )
+        iterations += found[1]
+        # J*(tf) can have a second local minimum: the cheapest feasible duration may lie
+        # near that one instead (found by the verification: a dive that avoids a climb)
+        if method == "exact" and problem.method != "long_haul":
+            for t_m in minima:
+                if abs(t_m - tf) <= 1e-9 * tf:
+                    continue
+                iterations += 1
+                if lower_bound(t_m) <= 0.0 and excess(plan(t_m)[0]) <= 0.0:
+                    other: tuple[float | None, int] = (t_m, 0)  # feasible as it is
+                else:
+                    other = _cheapest_feasible(
+                        t_m,
+                        plan,
+                        excess,
+                        downward=True,
+                        lower_bound=lower_bound,
+                        floor=floor,
+                        dominant=dominant if len(items) > 1 else None,
+                        lowest_minimum=lowest,
+                        items=items,
+                    )
+                iterations += other[1]
+                if other[0] is not None and (
+                    found[0] is None or plan(other[0])[1] < plan(found[0])[1]
+                ):
+                    found = other
+        if found[0] is None:
+            why = _infeasible_why(case, problem, tf, plan, items, traj, limits)
+            return _infeasible(problem, why, t_start, tf, method)
+        tf_b = found[0]
+        traj, cost, kd, dm, dms = plan(tf_b)
+        status = "limit_binding"
+        binding = tuple(limits.active(traj))
+        how = "stretched" if tf_b > tf else "shortened"
+        message = (
+            f"the optimal duration {tf!r} s breaks the limit {', '.join(broken)}; "
+            f"{how} to {tf_b!r} s"
+            + (
+                f", where {', '.join(binding)} bind"
+                if binding
+                else ", a local minimum of J among the durations that respect the limits"
             )
-            iterations += found[1]
-            if found[0] is None:
-                return _infeasible(
-                    problem,
-                    f"no duration from {tf / _MAX_SHRINK!r} to {tf * _MAX_STRETCH!r} s "
-                    f"respects the limits (at the optimum: {_limit_text(traj, problem)})",
-                    t_start,
-                    tf,
-                    method,
-                )
-            tf_b = found[0]
-            traj, cost, kd, dm, dms = plan(tf_b)
-            status = "limit_binding"
-            how = "stretched" if tf_b > tf else "shortened"
-            message = f"the optimal duration {tf!r} s breaks the limit; {how} to {tf_b!r} s"
-            tf = tf_b
+        )
+        tf = tf_b
     return Solution(
         status,
         problem,
@@ -1050,6 +1305,43 @@ def _solve_general(case: _Case, problem: Problem, t_start: float) -> Solution:
         message=message,
         solve_time_s=time.perf_counter() - t_start,
         iterations=iterations,
+        binding_limits=binding,
+    )
+
+
+def _infeasible_why(
+    case: _Case,
+    problem: Problem,
+    tf: float,
+    plan: Any,
+    items: list[tuple[str, float]],
+    traj: Trajectory,
+    limits: Limits,
+) -> str:
+    """Which limit (alone) no duration meets, or that only their combination fails."""
+    broken = limits.violations(traj)
+    alone = []
+    for name in broken:
+        one = [(n, v) for n, v in items if n == name]
+        lb, floor = _kinematic_bounds(case, one, problem.long_haul_tol_m)
+        found, _ = _cheapest_feasible(
+            tf,
+            plan,
+            lambda tr, one=one: search_excess(one, tr),
+            downward=name != "max_speed_m_s",
+            lower_bound=lb,
+            floor=floor,
+        )
+        if found is None:
+            alone.append(name)
+    span = f"no duration from {tf / _MAX_SHRINK!r} to {tf * _MAX_STRETCH!r} s"
+    if alone:
+        which = ", ".join(f"{n}={getattr(limits, n)!r} {LIMIT_UNITS[n]}" for n in alone)
+        return f"{span} respects {which} (at the optimum: {limits.describe(traj, alone)})"
+    which = ", ".join(f"{n}={v!r} {LIMIT_UNITS[n]}" for n, v in items)
+    return (
+        f"{span} respects the limits together ({which}); each alone can be met "
+        f"(at the optimum: {limits.describe(traj)})"
     )
 
 
@@ -1060,8 +1352,101 @@ _SCAN_RATIO = 2.0**0.125
 _MAX_SHRINK = 2.0**20
 
 
+def _kinematic_bounds(
+    case: _Case, items: list[tuple[str, float]], tol_m: float
+) -> tuple[Any, float]:
+    """Necessary conditions any path meeting the boundary states in a duration t must meet.
+
+    Returns (lower_bound(t), floor): ``lower_bound(t)`` is a lower bound on the limit excess
+    of *every* path of duration t (so > 0 means no plan of that duration can respect the
+    limits; the solver's own plans included), and no duration below ``floor`` can. From the
+    mean-value theorem and Taylor's formula with integral remainder, per direction d:
+    ``d.dp / t`` is a mean velocity (speed limits); ``d.dv / t`` a mean acceleration,
+    ``d.(dp - v0 t) = int (t - s) d.a ds`` and ``d.(vf t - dp) = int s d.a ds`` bound
+    the acceleration limits (``|.| <= A t^2 / 2``). The thrust and tilt limits have none.
+    ``tol_m`` widens them for the long-haul approximation's boundary defect.
+    """
+    g = case.g
+    dp, dv, v0, vf = case.dp, case.dv, case.v0, case.vf
+    up: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    if any(g):
+        gm = max(abs(x) for x in g)
+        gs = (g[0] / gm, g[1] / gm, g[2] / gm)
+        n = math.sqrt(gs[0] ** 2 + gs[1] ** 2 + gs[2] ** 2)
+        up = (-gs[0] / n, -gs[1] / n, -gs[2] / n)
+
+    def split(x: tuple[float, ...]) -> tuple[float, float, float]:
+        """(|x|, |x_horizontal|, x.up)"""
+        w = x[0] * up[0] + x[1] * up[1] + x[2] * up[2]
+        h2 = sum((x[i] - w * up[i]) ** 2 for i in range(3))
+        return math.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2), math.sqrt(h2), w
+
+    dpn, dph, dpu = split(dp)
+    dvn, dvh, dvu = split(dv)
+    v0n, v0h, v0u = split(v0)
+    vfn, vfh, vfu = split(vf)
+    # slack for rounding and for the long-haul approximation's boundary defect (m, m/s)
+    rel = 1e-9
+    slack_p = 2.0 * tol_m + rel * dpn
+    slack_v = 2.0 * tol_m + rel * (dvn + v0n + vfn)
+    floor = 0.0
+    vel_terms: list[tuple[float, float]] = []  # (numerator, limit): num / t <= limit
+    acc_terms: list[tuple[float, float]] = []  # (dv part, limit): |dv| / t <= limit
+    pos_terms: list[tuple[float, float, float]] = []  # (c0, c1, limit): c0 - c1 t <= L t^2/2
+    for name, lim in items:
+        if name == "max_speed_m_s":
+            vel_terms.append((dpn, lim))
+        elif name == "max_horizontal_speed_m_s":
+            vel_terms.append((dph, lim))
+        elif name == "max_climb_speed_m_s":
+            vel_terms.append((dpu, lim))
+        elif name == "max_descent_speed_m_s":
+            vel_terms.append((-dpu, lim))
+        elif name == "max_horizontal_acceleration_m_s2":
+            acc_terms.append((dvh, lim))
+            # |dp_h - v t| >= |dp_h| - |v_h| t (for the start and the goal velocity)
+            pos_terms.append((dph, v0h, lim))
+            pos_terms.append((dph, vfh, lim))
+        elif name == "max_up_acceleration_m_s2":
+            acc_terms.append((dvu, lim))
+            pos_terms.append((dpu, v0u, lim))  # dp_u - v0_u t <= A t^2/2
+            pos_terms.append((-dpu, -vfu, lim))  # vf_u t - dp_u <= A t^2/2
+        elif name == "max_down_acceleration_m_s2":
+            acc_terms.append((-dvu, lim))
+            pos_terms.append((-dpu, -v0u, lim))
+            pos_terms.append((dpu, vfu, lim))
+    for num, lim in vel_terms:
+        if num > slack_p:
+            floor = max(floor, (num - slack_p) / lim)
+    for num, lim in acc_terms:
+        if num > slack_v:
+            floor = max(floor, (num - slack_v) / lim)
+    floor *= 1.0 - 1e-6
+
+    def lower_bound(t: float) -> float:
+        e = -math.inf
+        for num, lim in vel_terms:
+            e = max(e, (num - slack_p) / (lim * t) - 1.0)
+        for num, lim in acc_terms:
+            e = max(e, (num - slack_v) / (lim * t) - 1.0)
+        for c0, c1, lim in pos_terms:
+            e = max(e, (c0 - c1 * t - slack_p - slack_v * t) / (0.5 * lim * t * t) - 1.0)
+        return e
+
+    return lower_bound, floor
+
+
 def _cheapest_feasible(
-    tf_opt: float, plan: Any, excess: Any, *, downward: bool
+    tf_opt: float,
+    plan: Any,
+    excess: Any,
+    *,
+    downward: bool,
+    lower_bound: Any = None,
+    floor: float = 0.0,
+    dominant: Any = None,
+    lowest_minimum: float = 0.0,
+    items: list[tuple[str, float]] | None = None,
 ) -> tuple[float | None, int]:
     """The cheapest duration whose plan respects the limits, near the infeasible optimum.
 
@@ -1072,33 +1457,104 @@ def _cheapest_feasible(
     feasible duration; the feasible set of a thrust limit can be a window below tf_opt.
     """
     n = 0
+    plans: dict[float, tuple[Trajectory, float]] = {}
+    excesses: dict[float, float] = {}
+
+    def planned(t: float) -> tuple[Trajectory, float]:
+        nonlocal n
+        got = plans.get(t)
+        if got is None:
+            n += 1
+            tr, c = plan(t)[:2]
+            got = plans[t] = (tr, c)
+        return got
 
     def ex(t: float) -> float:
-        nonlocal n
-        n += 1
+        got = excesses.get(t)
+        if got is not None:
+            return got
+        if lower_bound is not None:
+            lb = float(lower_bound(t))
+            if lb > 0.0:  # no path of this duration can respect the limits
+                excesses[t] = lb
+                return lb
         try:
-            return float(excess(plan(t)[0]))
+            e = float(excess(planned(t)[0]))
         except InvalidInputError:  # a forced long-haul plan where it does not apply
-            return math.inf
+            e = math.inf
+        excesses[t] = e
+        return e
 
     def cost(t: float) -> float:
-        nonlocal n
-        n += 1
-        return float(plan(t)[1])
+        return float(planned(t)[1])
 
+    limit_of = dict(items) if items is not None else {}
     cands: list[float] = []
     for step, limit in ((_SCAN_RATIO, _MAX_STRETCH), (1.0 / _SCAN_RATIO, 1.0 / _MAX_SHRINK)):
         if step < 1.0 and not downward:
             continue
+        # Downward, once the upward scan has a candidate, a duration whose J is already no
+        # cheaper cannot win: its limits are not evaluated (J is cheap, peaks are not).
+        j_best = min(cost(c) for c in cands) if cands else math.inf
         prev, t = tf_opt, tf_opt * step
-        while (t <= tf_opt * limit) if step > 1.0 else (t >= tf_opt * limit):
+        while (t <= tf_opt * limit) if step > 1.0 else (t >= max(tf_opt * limit, floor)):
+            if step < 1.0 and cost(t) >= j_best:
+                if t < lowest_minimum:
+                    # below J's lowest local minimum J only rises as t falls (J' < 0
+                    # there; J -> inf as t -> 0): nothing shorter can be cheaper
+                    break
+                prev, t = t, t * step
+                continue
+            if (
+                dominant is not None
+                and ex(t) > 0.0
+                and prev in excesses
+                and ex(prev) > 0.0
+                and dominant(planned(t)[0]) != dominant(planned(prev)[0])
+            ):
+                # Another limit takes over between two infeasible grid points: a window
+                # where neither binds may lie between (narrower than the grid step), around
+                # where their excesses cross (the lowest point of their maximum).
+                lo3, hi3 = sorted((prev, t))
+                na, nb = dominant(planned(lo3)[0]), dominant(planned(hi3)[0])
+                la, lb_ = limit_of[na], limit_of[nb]
+
+                def gap(
+                    u: float, na: str = na, nb: str = nb, la: float = la, lb_: float = lb_
+                ) -> float:
+                    tr = planned(u)[0]
+                    return limit_excess(na, la, tr) - limit_excess(nb, lb_, tr)
+
+                g_lo, g_hi = gap(lo3), gap(hi3)
+                tm = lo3
+                if g_lo > 0.0 > g_hi or g_lo < 0.0 < g_hi:
+                    tm = float(brentq(gap, lo3, hi3, xtol=1e-12 * lo3, rtol=1e-12))
+                if ex(tm) <= 0.0:
+                    for a_, b_ in ((lo3, tm), (tm, hi3)):
+                        r = brentq(ex, a_, b_, xtol=_TF_RTOL * a_, rtol=4 * np.finfo(float).eps)
+                        k = 0
+                        while ex(r) > 0.0 and k < 8:  # onto the feasible side, towards tm
+                            r = r + (tm - r) * 4.0**k * 4.0 * _TF_RTOL
+                            k += 1
+                        cands.append(r if ex(r) <= 0.0 else tm)
+                    break
             if ex(t) <= 0.0:
-                lo, hi = (prev, t) if prev < t else (t, prev)
-                b = brentq(ex, lo, hi, xtol=_TF_RTOL * lo, rtol=4 * np.finfo(float).eps)
-                if ex(b) > 0.0:  # keep the feasible side of the boundary
-                    b = b * (1.0 + 4.0 * _TF_RTOL) if step > 1.0 else b * (1.0 - 4.0 * _TF_RTOL)
-                if ex(b) <= 0.0:
+                if ex(prev) > 0.0:
+                    lo, hi = (prev, t) if prev < t else (t, prev)
+                    b = brentq(ex, lo, hi, xtol=_TF_RTOL * lo, rtol=4 * np.finfo(float).eps)
+                    # keep the feasible side of the boundary: the excess can be noisy at
+                    # the 1e-12 level there, so step into the feasible run until it holds
+                    # (t itself, a grid point, is known to be feasible)
+                    k = 0
+                    while ex(b) > 0.0 and k < 8:
+                        f = 4.0**k * 4.0 * _TF_RTOL
+                        b = b * (1.0 + f) if step > 1.0 else b * (1.0 - f)
+                        k += 1
+                    if (b - t) * (b - prev) > 0.0 or ex(b) > 0.0:
+                        b = t
                     cands.append(b)
+                else:  # (prev was skipped as too costly, and is feasible too)
+                    cands.append(t)
                 # Inside the feasible run: does J keep falling away from the optimum?
                 j_prev, t_prev = cost(t), t
                 t_next = t * step
@@ -1118,23 +1574,6 @@ def _cheapest_feasible(
     if not cands:
         return None, n
     return min(cands, key=cost), n
-
-
-def _limit_text(tr: Trajectory, problem: Problem) -> str:
-    parts = []
-    if problem.max_speed_m_s is not None:
-        parts.append(
-            f"peak speed {tr.max_speed()[0]:.6g} m/s vs max_speed_m_s={problem.max_speed_m_s!r}"
-        )
-    if problem.max_thrust_n is not None:
-        parts.append(
-            f"peak thrust {tr.max_thrust()[0]:.6g} N vs max_thrust_n={problem.max_thrust_n!r}"
-        )
-    if problem.max_tilt_deg is not None:
-        parts.append(
-            f"peak tilt {tr.max_tilt()[0]:.6g} deg vs max_tilt_deg={problem.max_tilt_deg!r}"
-        )
-    return "; ".join(parts)
 
 
 def _long_haul_ok(case: _Case, problem: Problem, tf: float) -> bool:
