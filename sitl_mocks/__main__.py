@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import signal
 import sys
 import threading
@@ -57,6 +58,17 @@ def _fault(text: str) -> ScheduledFault:
         )
     except (ValueError, MockConfigError) as exc:
         raise argparse.ArgumentTypeError(f"fault {text!r}: {exc}") from None
+
+
+def _param(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    try:
+        number = float(value)
+    except ValueError:
+        number = math.nan
+    if not sep or not name or not math.isfinite(number):
+        raise argparse.ArgumentTypeError(f"expected NAME=NUMBER, got {text!r}")
+    return name.strip(), number
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -109,6 +121,14 @@ def build_parser() -> argparse.ArgumentParser:
             default=name == "ardupilot",
             help="hold sim time at 0 until the first client connects (like ArduPilot SITL)",
         )
+        p.add_argument(
+            "--param",
+            type=_param,
+            action="append",
+            default=[],
+            metavar="NAME=VALUE",
+            help="initial parameter value, real name and units (repeatable)",
+        )
         p.add_argument("--system-id", type=int, default=1)
         p.add_argument("--allow-remote", action="store_true", help="allow a non-loopback host")
         p.add_argument("--quiet", action="store_true", help="no periodic status lines")
@@ -136,6 +156,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             spool_up_s=args.spool_up,
             early_mode_override_s=args.early_override,
             clock_starts_on_connect=args.clock_on_connect,
+            params=dict(args.param),
         )
         faults = Faults(
             loss_up=args.loss_up,

@@ -1,7 +1,14 @@
 # mypy: disable-error-code="no-any-return"
 # (pymavlink enums are untyped module attributes: every MAV_RESULT_* is Any to mypy)
-"""The shared machinery of the mock autopilots: clock, sim loop, telemetry scheduler,
-command/parameter protocol, fault schedule. PX4 and ArduPilot rules live in subclasses.
+"""The core of the mock autopilots: clock, sim loop, message routing, fault schedule.
+
+Each MAVLink microservice is a module of its own, configured by the two personalities
+(``px4.py``, ``ardupilot.py``), the way ArduPilot keeps ``GCS_Param``, ``GCS_Mission`` and
+the command handlers apart and MAVSDK keeps one plugin per microservice:
+``identity`` (HEARTBEAT, PING), ``params`` (tables, PARAM_*), ``commands`` (COMMAND_LONG/
+INT -> COMMAND_ACK), ``telemetry`` (streams, message intervals, common messages),
+``mission`` (MISSION_* protocol), ``timesync`` (TIMESYNC, SYSTEM_TIME). The flight rules
+(modes, arming, setpoints, autonomous navigation) live in the personalities.
 
 Time: sim time advances in fixed ticks of ``TICK_S`` (physics sub-steps of
 ``PHYSICS_DT_S``, 200 Hz). In threaded mode the loop paces ticks against
@@ -18,7 +25,6 @@ import logging
 import math
 import random
 import select
-import struct
 import threading
 import time
 from collections.abc import Callable
@@ -26,7 +32,10 @@ from dataclasses import dataclass
 from types import ModuleType, TracebackType
 from typing import Any, ClassVar
 
+from sitl_mocks.commands import Command, CommandService, iparam
+from sitl_mocks.identity import IdentityService
 from sitl_mocks.link import LinkEndpoint
+from sitl_mocks.mission import MissionService
 from sitl_mocks.options import (
     FAULT_KINDS,
     Faults,
@@ -35,9 +44,12 @@ from sitl_mocks.options import (
     ScheduledFault,
     load_vehicle,
 )
-from sitl_mocks.physics import NAN, Target, VehicleSim, hold_target
+from sitl_mocks.params import ParamService, ParamStore, cached_table
+from sitl_mocks.physics import Target, VehicleSim, hold_target
+from sitl_mocks.telemetry import TelemetryService
+from sitl_mocks.timesync import TimeSyncService
 
-__all__ = ["MockAutopilot", "ParamSpec", "Truth"]
+__all__ = ["MockAutopilot", "Truth", "iparam"]
 
 log = logging.getLogger(__name__)
 
@@ -65,15 +77,6 @@ class Truth:
     rebooting: bool
 
 
-@dataclass(frozen=True, slots=True)
-class ParamSpec:
-    """A parameter the mock serves: name, default and MAVLink type (REAL32 or INT32)."""
-
-    name: str
-    default: float
-    is_int: bool = False
-
-
 class MockAutopilot:
     """Base class; see :class:`sitl_mocks.Px4Mock` and :class:`sitl_mocks.ArduPilotMock`."""
 
@@ -82,24 +85,17 @@ class MockAutopilot:
     DEFAULT_LINK: ClassVar[str] = "udpin:127.0.0.1:0"
     DEFAULT_READY_DELAY_S: ClassVar[float] = 1.0
     DEFAULT_RATES_HZ: ClassVar[dict[str, float]] = {}
-    PARAMS: ClassVar[tuple[ParamSpec, ...]] = ()
+    PARAM_TABLE: ClassVar[str] = ""  # a file in sitl_mocks/data/
     PARAM_BYTEWISE: ClassVar[bool] = False  # PX4 encodes INT32 params bytewise in the float
+    PARAM_SET_REPLY_INDEX: ClassVar[bool] = True  # ArduPilot answers PARAM_SET with index -1
+    MISSION_HOME_IS_ITEM0: ClassVar[bool] = False  # ArduPilot: mission item 0 is home
     TICK_S: ClassVar[float] = 0.01
     PHYSICS_DT_S: ClassVar[float] = 0.005
     MAX_RATE_HZ: ClassVar[float] = 100.0
-    #: received message types with an ``_on_<type>`` handler; everything else is counted
+    #: received message types the personality handles itself (``_on_<type>``); the
+    #: services route theirs; everything else is counted as rx_ignored
     HANDLED_MESSAGES: ClassVar[frozenset[str]] = frozenset(
-        {
-            "HEARTBEAT",
-            "COMMAND_LONG",
-            "COMMAND_INT",
-            "PARAM_REQUEST_LIST",
-            "PARAM_REQUEST_READ",
-            "PARAM_SET",
-            "TIMESYNC",
-            "SET_MODE",
-            "SET_POSITION_TARGET_LOCAL_NED",
-        }
+        {"SET_MODE", "SET_POSITION_TARGET_LOCAL_NED"}
     )
 
     def __init__(
@@ -139,8 +135,14 @@ class MockAutopilot:
             if self.options.ready_delay_s is not None
             else self.DEFAULT_READY_DELAY_S
         )
-        self._params: dict[str, float] = {p.name: p.default for p in self.PARAMS}
-        self._param_specs = {p.name: p for p in self.PARAMS}
+        self.params = (
+            ParamStore(cached_table(self.PARAM_TABLE)) if self.PARAM_TABLE else (ParamStore(()))
+        )
+        self._init_params()
+        try:
+            self.params.update(self.options.params)
+        except KeyError as exc:
+            raise MockConfigError(f"{self.AUTOPILOT_NAME} mock: {exc}") from None
         self._schedule: list[ScheduledFault] = sorted(self.faults.schedule, key=lambda f: f.at_s)
         self._cut_until_s: float | None = None
         self._transient_gust_until_s: float | None = None
@@ -152,8 +154,29 @@ class MockAutopilot:
         self.sim = self._make_vehicle()
         self.armed = False
         self._arm_t_s = 0.0
-        self._streams: dict[str, list[float]] = {}
         self._last_target_echo: Any = None
+        # the microservices
+        self.identity = IdentityService(self)
+        self.param_service = ParamService(
+            self, self.params, bytewise=self.PARAM_BYTEWISE,
+            set_reply_index=self.PARAM_SET_REPLY_INDEX,
+        )  # fmt: skip
+        self.commands = CommandService(self)
+        self.telemetry = TelemetryService(self, self.DEFAULT_RATES_HZ)
+        self.mission = MissionService(self, home_is_item0=self.MISSION_HOME_IS_ITEM0)
+        self.timesync = TimeSyncService(self)
+        self._services: tuple[Any, ...] = (
+            self.identity, self.param_service, self.commands, self.telemetry, self.mission,
+            self.timesync,
+        )  # fmt: skip
+        self._routes: dict[str, Callable[[Any], None]] = {}
+        for service in self._services:
+            for mtype in service.HANDLES:
+                self._routes[mtype] = getattr(service, f"on_{mtype.lower()}")
+            self.telemetry.register_builders(service, "msg_")
+        for mtype in self.HANDLED_MESSAGES:
+            self._routes[mtype] = getattr(self, f"_on_{mtype.lower()}")
+        self.telemetry.register_builders(self, "_msg_")
         self._boot()
 
     # ------------------------------------------------------------------ lifecycle
@@ -169,13 +192,19 @@ class MockAutopilot:
         sim.gust_sigma_m_s = self.faults.gust_m_s
         return sim
 
+    def _init_params(self) -> None:
+        """Personality hook: map options (vehicle profile, ...) onto the parameter table."""
+
     def _boot(self) -> None:
-        """(Re)boot the autopilot software: streams, mode and timers; physics keeps going."""
+        """(Re)boot the autopilot software: streams, mode and timers; physics keeps going.
+
+        Parameters persist across a reboot; the mission too (both keep it in storage).
+        """
         self._boot_t_s = self._t_s
-        self._streams = {
-            name: [1.0 / hz, self._t_s + 0.001 * i]
-            for i, (name, hz) in enumerate(self.DEFAULT_RATES_HZ.items())
-        }
+        for service in self._services:
+            on_boot = getattr(service, "on_boot", None)
+            if on_boot is not None:
+                on_boot()
         self._on_boot()
 
     def start(self) -> MockAutopilot:
@@ -277,9 +306,12 @@ class MockAutopilot:
             return out
 
     def param(self, name: str) -> float:
-        """Current value of a served parameter."""
-        with self._lock:
-            return self._params[name]
+        """Current value of a parameter (same as ``mock.params.get(name)``)."""
+        return self.params.get(name)
+
+    def count(self, name: str, n: int = 1) -> None:
+        """Add ``n`` to the traffic/robustness counter ``name`` (see :meth:`stats`)."""
+        self._counters[name] += n
 
     def wait_until(
         self, predicate: Callable[[Truth], bool], timeout_s: float, poll_s: float = 0.01
@@ -419,9 +451,12 @@ class MockAutopilot:
                 self._step_physics(None, 0.0)
                 return
         self._update_logic()
+        self.sim.max_tilt_deg = min(max(self._tilt_limit_deg(), 1.0), 85.0)
         target = self._control_target() if self.armed else None
         self._step_physics(target, self._motor_authority() if self.armed else 0.0)
-        self._send_due_telemetry()
+        self.param_service.tick()
+        self.mission.tick()
+        self.telemetry.tick()
         if self._link is not None:
             self._link.flush(t)
 
@@ -505,6 +540,15 @@ class MockAutopilot:
             )
         )
 
+    def flush(self) -> None:
+        """Send what is queued on the link now (before a reboot silences it)."""
+        if self._link is not None:
+            self._link.flush(self._t_s)
+
+    def targets_me(self, msg: Any) -> bool:
+        """target_system/target_component address this mock (0 is broadcast)."""
+        return self._targets_me(msg)
+
     def _targets_me(self, msg: Any) -> bool:
         ts = getattr(msg, "target_system", 0)
         tc = getattr(msg, "target_component", 0)
@@ -520,6 +564,23 @@ class MockAutopilot:
         alt = o.home_alt_m - (p_ned[2] - self.sim.ground_down_m)
         return lat, lon, alt
 
+    def local_ned(
+        self, lat_deg: float, lon_deg: float, alt_amsl_m: float
+    ) -> tuple[float, float, float]:
+        """Inverse of :meth:`geodetic`: (lat, lon, alt AMSL) -> local NED [m]."""
+        o = self.options
+        n = math.radians(lat_deg - o.home_lat_deg) * EARTH_RADIUS_M
+        e = (
+            math.radians(lon_deg - o.home_lon_deg)
+            * EARTH_RADIUS_M
+            * math.cos(math.radians(o.home_lat_deg))
+        )
+        d = self.sim.ground_down_m - (alt_amsl_m - o.home_alt_m)
+        return n, e, d
+
+    def home_alt_amsl_m(self) -> float:
+        return self.geodetic(self.home_ned_m())[2]
+
     def home_ned_m(self) -> tuple[float, float, float]:
         sp = self.options.start_position_ned_m
         return (sp[0], sp[1], self.sim.ground_down_m)
@@ -534,230 +595,14 @@ class MockAutopilot:
 
     # ------------------------------------------------------------------ message handling
     def _handle_message(self, msg: Any) -> None:
-        mtype = msg.get_type()
         if msg.get_srcSystem() == self.system_id and msg.get_srcComponent() == self.component_id:
             self._counters["rx_own_echo"] += 1
             return
-        handler = (
-            getattr(self, f"_on_{mtype.lower()}", None) if mtype in self.HANDLED_MESSAGES else None
-        )
+        handler = self._routes.get(msg.get_type())
         if handler is None:
             self._counters["rx_ignored"] += 1
             return
         handler(msg)
-
-    def _on_heartbeat(self, msg: Any) -> None:
-        self._last_client_hb_s = self._t_s
-        self._client_sysid = msg.get_srcSystem()
-        self._client_compid = msg.get_srcComponent()
-        self._on_client_heartbeat(msg)
-
-    def _on_command_long(self, msg: Any) -> None:
-        if not self._targets_me(msg):
-            return
-        params = (
-            msg.param1,
-            msg.param2,
-            msg.param3,
-            msg.param4,
-            msg.param5,
-            msg.param6,
-            msg.param7,
-        )
-        self._dispatch_command(msg, msg.command, params)
-
-    def _on_command_int(self, msg: Any) -> None:
-        if not self._targets_me(msg):
-            return
-        params = (
-            msg.param1,
-            msg.param2,
-            msg.param3,
-            msg.param4,
-            msg.x / 1e7 if msg.frame != self.m.MAV_FRAME_LOCAL_NED else float(msg.x),
-            msg.y / 1e7 if msg.frame != self.m.MAV_FRAME_LOCAL_NED else float(msg.y),
-            msg.z,
-        )
-        self._dispatch_command(msg, msg.command, params)
-
-    def _dispatch_command(self, msg: Any, command: int, p: tuple[float, ...]) -> None:
-        m = self.m
-        self._counters["commands"] += 1
-        self._counters[f"cmd_{command}"] += 1
-        result: int | None
-        if command in (m.MAV_CMD_SET_MESSAGE_INTERVAL, m.MAV_CMD_REQUEST_MESSAGE):
-            self._counters[f"cmd_{command}_msg_{iparam(p[0])}"] += 1
-        if command == m.MAV_CMD_SET_MESSAGE_INTERVAL:
-            result = self._cmd_set_message_interval(iparam(p[0]), p[1])
-        elif command == m.MAV_CMD_REQUEST_MESSAGE:
-            self.ack(
-                msg,
-                command,
-                m.MAV_RESULT_ACCEPTED
-                if self._can_send_once(iparam(p[0]))
-                else m.MAV_RESULT_UNSUPPORTED,
-            )
-            self._send_once(iparam(p[0]))
-            return
-        elif command == m.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            self.ack(msg, command, m.MAV_RESULT_ACCEPTED)
-            self._send_once(m.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
-            return
-        elif command == m.MAV_CMD_GET_HOME_POSITION:
-            self.ack(msg, command, m.MAV_RESULT_ACCEPTED)
-            self._send_once(m.MAVLINK_MSG_ID_HOME_POSITION)
-            return
-        elif command == m.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
-            if iparam(p[0]) != 1:
-                result = m.MAV_RESULT_UNSUPPORTED
-            elif self.armed:
-                result = m.MAV_RESULT_DENIED
-            else:
-                self.ack(msg, command, m.MAV_RESULT_ACCEPTED)
-                if self._link is not None:
-                    self._link.flush(self._t_s)
-                self._begin_reboot()
-                return
-        else:
-            result = self._handle_command(msg, command, p)
-        if result is not None:
-            self.ack(msg, command, result)
-
-    def _stream_name(self, msg_id: int) -> str | None:
-        cls = self.m.mavlink_map.get(msg_id)
-        if cls is None:
-            return None
-        name = cls.msgname if hasattr(cls, "msgname") else cls.name
-        return str(name)
-
-    def _cmd_set_message_interval(self, msg_id: int, interval_us: float) -> int:
-        m = self.m
-        name = self._stream_name(msg_id)
-        if name is None or not hasattr(self, f"_msg_{name.lower()}"):
-            return m.MAV_RESULT_UNSUPPORTED
-        if interval_us < 0:
-            self._streams.pop(name, None)
-        elif interval_us == 0:
-            hz = self.DEFAULT_RATES_HZ.get(name)
-            if hz is None:
-                self._streams.pop(name, None)
-            else:
-                self._streams[name] = [1.0 / hz, self._t_s]
-        else:
-            interval_s = max(interval_us * 1e-6, 1.0 / self.MAX_RATE_HZ)
-            self._streams[name] = [interval_s, self._t_s]
-        return m.MAV_RESULT_ACCEPTED
-
-    def _can_send_once(self, msg_id: int) -> bool:
-        name = self._stream_name(msg_id)
-        return name is not None and hasattr(self, f"_msg_{name.lower()}")
-
-    def _send_once(self, msg_id: int) -> None:
-        name = self._stream_name(msg_id)
-        if name is None:
-            return
-        builder = getattr(self, f"_msg_{name.lower()}", None)
-        if builder is None:
-            return
-        msg = builder()
-        if msg is not None:
-            self.send(msg)
-
-    def _send_due_telemetry(self) -> None:
-        t = self._t_s
-        for name, slot in self._streams.items():
-            interval, due = slot
-            if t + 1e-9 < due:
-                continue
-            slot[1] = due + interval if due + interval > t else t + interval
-            builder = getattr(self, f"_msg_{name.lower()}", None)
-            if builder is None:
-                continue
-            msg = builder()
-            if msg is not None:
-                self.send(msg)
-
-    # --- parameters ---
-    def _encode_param(self, name: str) -> tuple[float, int]:
-        m = self.m
-        spec = self._param_specs[name]
-        value = self._params[name]
-        if spec.is_int:
-            if self.PARAM_BYTEWISE:
-                return struct.unpack("<f", struct.pack("<i", int(value)))[0], m.MAV_PARAM_TYPE_INT32
-            return float(int(value)), m.MAV_PARAM_TYPE_INT32
-        return float(value), m.MAV_PARAM_TYPE_REAL32
-
-    def _decode_param(self, name: str, raw: float) -> float:
-        spec = self._param_specs[name]
-        if spec.is_int:
-            if self.PARAM_BYTEWISE:
-                return float(struct.unpack("<i", struct.pack("<f", raw))[0])
-            return float(int(raw))
-        return float(raw)
-
-    def _send_param(self, name: str) -> None:
-        names = list(self._param_specs)
-        value, ptype = self._encode_param(name)
-        self.send(
-            self.m.MAVLink_param_value_message(
-                name.encode(), value, ptype, len(names), names.index(name)
-            )
-        )
-
-    def _on_param_request_list(self, msg: Any) -> None:
-        if not self._targets_me(msg):
-            return
-        for name in self._param_specs:
-            self._send_param(name)
-
-    def _on_param_request_read(self, msg: Any) -> None:
-        if not self._targets_me(msg):
-            return
-        names = list(self._param_specs)
-        pid = _param_id(msg.param_id)
-        if msg.param_index >= 0:
-            if msg.param_index < len(names):
-                self._send_param(names[msg.param_index])
-        elif pid in self._param_specs:
-            self._send_param(pid)
-        else:
-            self._counters["param_unknown"] += 1
-
-    def _on_param_set(self, msg: Any) -> None:
-        if not self._targets_me(msg):
-            return
-        pid = _param_id(msg.param_id)
-        if pid not in self._param_specs:
-            self._counters["param_unknown"] += 1
-            return
-        value = self._decode_param(pid, msg.param_value)
-        if not math.isfinite(value):
-            self._counters["param_rejected"] += 1
-            return
-        self._params[pid] = value
-        log.info("param %s = %s", pid, value)
-        self._send_param(pid)
-
-    def _on_timesync(self, msg: Any) -> None:
-        if msg.tc1 == 0:
-            now_ns = round((self._t_s - self._boot_t_s) * 1e9)
-            self.send(self.m.MAVLink_timesync_message(now_ns, msg.ts1))
-
-    # ------------------------------------------------------------------ common telemetry
-    def _msg_heartbeat(self) -> Any:
-        m = self.m
-        base = m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | self._base_mode_extra()
-        if self.armed:
-            base |= m.MAV_MODE_FLAG_SAFETY_ARMED
-        return m.MAVLink_heartbeat_message(
-            m.MAV_TYPE_QUADROTOR,
-            self._mav_autopilot(),
-            base,
-            self._custom_mode(),
-            self._system_status(),
-            3,
-        )
 
     def _system_status(self) -> int:
         m = self.m
@@ -765,140 +610,11 @@ class MockAutopilot:
             return m.MAV_STATE_BOOT if self.now() < 0.5 else m.MAV_STATE_STANDBY
         return m.MAV_STATE_ACTIVE if self.armed else m.MAV_STATE_STANDBY
 
-    def _msg_system_time(self) -> Any:
-        return self.m.MAVLink_system_time_message(
-            int((self._epoch0_s + self._t_s) * 1e6), self.boot_time_ms()
-        )
-
-    def _msg_attitude(self) -> Any:
-        s = self.sim
-        return self.m.MAVLink_attitude_message(
-            self.boot_time_ms(),
-            s.roll_rad,
-            s.pitch_rad,
-            s.yaw_rad,
-            s.roll_rate_rad_s,
-            s.pitch_rate_rad_s,
-            s.yaw_rate_rad_s,
-        )
-
-    def _msg_attitude_quaternion(self) -> Any:
-        s = self.sim
-        w, x, y, z = s.quaternion()
-        return self.m.MAVLink_attitude_quaternion_message(
-            self.boot_time_ms(),
-            w,
-            x,
-            y,
-            z,
-            s.roll_rate_rad_s,
-            s.pitch_rate_rad_s,
-            s.yaw_rate_rad_s,
-            (1.0, 0.0, 0.0, 0.0),
-        )
-
-    def _msg_local_position_ned(self) -> Any:
-        p = self.sim.estimated_position_ned_m()
-        v = self.sim.velocity_ned_m_s
-        return self.m.MAVLink_local_position_ned_message(
-            self.boot_time_ms(), p[0], p[1], p[2], v[0], v[1], v[2]
-        )
-
-    def _msg_global_position_int(self) -> Any:
-        p = self.sim.estimated_position_ned_m()
-        v = self.sim.velocity_ned_m_s
-        lat, lon, alt = self.geodetic(p)
-        rel_alt_m = self.home_ned_m()[2] - p[2]
-        hdg = round(math.degrees(self.sim.yaw_rad) % 360.0 * 100) % 36000
-        return self.m.MAVLink_global_position_int_message(
-            self.boot_time_ms(),
-            round(lat * 1e7),
-            round(lon * 1e7),
-            round(alt * 1000),
-            round(rel_alt_m * 1000),
-            round(v[0] * 100),
-            round(v[1] * 100),
-            round(v[2] * 100),
-            hdg,
-        )
-
-    def _msg_gps_raw_int(self) -> Any:
-        m = self.m
-        p = self.sim.position_ned_m  # GPS measures the true position
-        v = self.sim.velocity_ned_m_s
-        lat, lon, alt = self.geodetic((p[0], p[1], p[2]))
-        ground_speed = math.hypot(v[0], v[1])
-        cog = round(math.degrees(math.atan2(v[1], v[0])) % 360.0 * 100) % 36000
-        fix = m.GPS_FIX_TYPE_3D_FIX if self.ready else m.GPS_FIX_TYPE_NO_FIX
-        return m.MAVLink_gps_raw_int_message(
-            self.boot_time_us(),
-            fix,
-            round(lat * 1e7),
-            round(lon * 1e7),
-            round(alt * 1000),
-            80,
-            120,
-            round(ground_speed * 100),
-            cog,
-            12 if self.ready else 0,
-        )
-
-    def _msg_home_position(self) -> Any:
-        if not self.ready:
-            return None
-        h = self.home_ned_m()
-        lat, lon, alt = self.geodetic(h)
-        return self.m.MAVLink_home_position_message(
-            round(lat * 1e7),
-            round(lon * 1e7),
-            round(alt * 1000),
-            h[0],
-            h[1],
-            h[2],
-            (1.0, 0.0, 0.0, 0.0),
-            0.0,
-            0.0,
-            0.0,
-            self.boot_time_us(),
-        )
-
-    def _msg_extended_sys_state(self) -> Any:
-        return self.m.MAVLink_extended_sys_state_message(
-            self.m.MAV_VTOL_STATE_UNDEFINED, self._landed_state()
-        )
-
     def _landed_state(self) -> int:
         m = self.m
         if self.sim.landed:
             return m.MAV_LANDED_STATE_ON_GROUND
         return m.MAV_LANDED_STATE_IN_AIR
-
-    def _msg_odometry(self) -> Any:
-        m = self.m
-        s = self.sim
-        p = s.estimated_position_ned_m()
-        vb = s.ned_to_body(s.velocity_ned_m_s)
-        nan21 = [NAN] + [0.0] * 20
-        return m.MAVLink_odometry_message(
-            self.boot_time_us(),
-            m.MAV_FRAME_LOCAL_NED,
-            m.MAV_FRAME_BODY_FRD,
-            p[0],
-            p[1],
-            p[2],
-            s.quaternion(),
-            vb[0],
-            vb[1],
-            vb[2],
-            s.roll_rate_rad_s,
-            s.pitch_rate_rad_s,
-            s.yaw_rate_rad_s,
-            nan21,
-            nan21,
-            self._reset_counter,
-            m.MAV_ESTIMATOR_TYPE_GPS_INS,
-            100,
-        )
 
     def _msg_position_target_local_ned(self) -> Any:
         return self._last_target_echo
@@ -928,8 +644,27 @@ class MockAutopilot:
     def _motor_authority(self) -> float:
         return 1.0
 
-    def _handle_command(self, msg: Any, command: int, p: tuple[float, ...]) -> int | None:
+    def _tilt_limit_deg(self) -> float:
+        """The autopilot's tilt limit from its parameters [deg]; the physics flies it."""
+        return self.vehicle_params.max_tilt_deg
+
+    def _handle_command(
+        self, msg: Any, command: int, p: tuple[float, ...], cmd: Command
+    ) -> int | None:
         return self.m.MAV_RESULT_UNSUPPORTED
+
+    def on_unknown_param_set(self, name: str) -> None:
+        """A PARAM_SET named a parameter the table lacks (PX4 says so in a STATUSTEXT)."""
+
+    def _on_mission_changed(self) -> None:
+        """The stored mission was replaced or cleared (personality hook)."""
+
+    def _on_mission_item_outside_upload(self, msg: Any, item: Any) -> None:
+        """A MISSION_ITEM(_INT) arrived while no upload runs (ArduPilot: guided goto)."""
+        self._counters["mission_item_no_transfer"] += 1
+
+    def _on_mission_set_current(self, seq: int) -> None:
+        """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT chose item ``seq`` (hook)."""
 
     def _on_client_heartbeat(self, msg: Any) -> None:
         pass
@@ -939,14 +674,3 @@ class MockAutopilot:
 
     def _on_estimator_reset(self, offset_ned_m: tuple[float, float, float]) -> None:
         pass
-
-
-def iparam(x: float, default: int = 0) -> int:
-    """A command parameter as an int; NaN/inf (MAVSDK sends NaN for unused) -> default."""
-    return round(x) if math.isfinite(x) else default
-
-
-def _param_id(raw: Any) -> str:
-    if isinstance(raw, bytes):
-        raw = raw.decode("ascii", "replace")
-    return str(raw).split("\x00", 1)[0]

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -132,6 +133,9 @@ class MockOptions:
     ready_delay_s: sim seconds after boot before the autopilot is armable (PX4: pre-arm
     checks pass and home is set; ArduPilot: the EKF has a position estimate).
     ``None`` picks the test-friendly default: 1.0 s for PX4, 2.0 s for ArduPilot.
+    params: initial parameter values by real name, in the autopilot's units (e.g.
+    ``{"WPNAV_SPEED": 500}`` cm/s, ``{"MPC_XY_CRUISE": 3.0}`` m/s); an unknown name or a
+    value the parameter cannot take is a MockConfigError when the mock is made.
     """
 
     vehicle_toml: str | Path | None = None
@@ -149,6 +153,7 @@ class MockOptions:
     home_lat_deg: float = 47.397742  # PX4 SITL's default home (Zurich)
     home_lon_deg: float = 8.545594
     home_alt_m: float = 488.0  # AMSL of the local origin's ground
+    params: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.speedup) and self.speedup > 0.0):
@@ -159,6 +164,11 @@ class MockOptions:
             math.isfinite(self.ready_delay_s) and self.ready_delay_s >= 0.0
         ):
             raise MockConfigError(f"ready_delay_s must be >= 0, got {self.ready_delay_s!r}")
+        for key, value in self.params.items():
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise MockConfigError(f"params[{key!r}] must be a number, got {value!r}")
+            if not math.isfinite(value):
+                raise MockConfigError(f"params[{key!r}] must be finite, got {value!r}")
         for name in ("spool_up_s", "early_mode_override_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):

@@ -92,6 +92,7 @@ class VehicleSim:
     ) -> None:
         self.params = params
         self.gains = gains or gains_for(params)
+        self.max_tilt_deg = params.max_tilt_deg  # the owning mock sets it from its parameters
         self.rng = rng
         self.ground_down_m = (
             ground_down_m if ground_down_m is not None else (0.0 if airborne else position_ned_m[2])
@@ -183,7 +184,7 @@ class VehicleSim:
         weight_n = prm.mass_kg * prm.gravity_m_s2
         t_up = min(max(-t_cmd[2], self.gains.min_thrust_fraction * weight_n), prm.max_thrust_n)
         max_xy = min(
-            t_up * math.tan(math.radians(prm.max_tilt_deg)),
+            t_up * math.tan(math.radians(self.max_tilt_deg)),
             math.sqrt(max(prm.max_thrust_n**2 - t_up**2, 0.0)),
         )
         txy = math.hypot(t_cmd[0], t_cmd[1])

@@ -46,6 +46,8 @@ def cli_args(
         args += ["--ready-delay", "1.0" if autopilot == "px4" else "2.0"]
     if o.vehicle_toml is not None:
         args += ["--vehicle", str(o.vehicle_toml)]
+    for name, value in o.params.items():
+        args += ["--param", f"{name}={float(value)!r}"]
     if o.record_path is not None:
         args += ["--record", str(o.record_path)]
     if o.start_airborne:

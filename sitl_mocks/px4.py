@@ -3,8 +3,9 @@
 """PX4-like mock autopilot (offboard rules as PX4 main, Feb 2025, behaved in SITL/SIH).
 
 Modes (HEARTBEAT.custom_mode = main << 16 | sub << 24): POSCTL (3), ALTCTL (2),
-OFFBOARD (6), AUTO (4) with sub TAKEOFF 2, LOITER 3 ("HOLD"), RTL 5, LAND 6. Boots in
-HOLD. The offboard rules follow ``src/modules/mavlink/mavlink_receiver.cpp``
+OFFBOARD (6), AUTO (4) with sub TAKEOFF 2, LOITER 3 ("HOLD"), MISSION 4, RTL 5, LAND 6.
+Boots in HOLD. Parameters: the full table of PX4 SIH (``sitl_mocks/data/px4.tsv``).
+The offboard rules follow ``src/modules/mavlink/mavlink_receiver.cpp``
 (SET_POSITION_TARGET_LOCAL_NED: LOCAL_NED per type_mask; BODY_NED velocity rotated by
 yaw, acceleration by the attitude, position ignored; other frames refused with a
 STATUSTEXT; FORCE with acceleration refused) and the observed commander behaviour in
@@ -18,7 +19,10 @@ from typing import Any, ClassVar
 
 from pymavlink.dialects.v20 import common
 
-from sitl_mocks.base import MockAutopilot, ParamSpec, iparam
+from sitl_mocks.autonav import MissionRunner, RunnerEvent, item_goal_ned
+from sitl_mocks.base import MockAutopilot
+from sitl_mocks.commands import Command, iparam
+from sitl_mocks.navigation import Leg, LegLimits
 from sitl_mocks.physics import NAN, Target, hold_target
 
 __all__ = ["PX4_MODES", "Px4Mock"]
@@ -34,6 +38,7 @@ PX4_MODES: dict[str, tuple[int, int]] = {
     "OFFBOARD": (_MAIN_OFFBOARD, 0),
     "TAKEOFF": (_MAIN_AUTO, _SUB_TAKEOFF),
     "HOLD": (_MAIN_AUTO, _SUB_LOITER),
+    "MISSION": (_MAIN_AUTO, _SUB_MISSION),
     "RTL": (_MAIN_AUTO, _SUB_RTL),
     "LAND": (_MAIN_AUTO, _SUB_LAND),
 }
@@ -42,9 +47,6 @@ _MODE_BY_CODE = {v: k for k, v in PX4_MODES.items()}
 FORCE_ARM_MAGIC = 21196  # MAV_CMD_COMPONENT_ARM_DISARM param2 that forces (PX4 and ArduPilot)
 STREAM_GAP_S = 0.5  # a gap longer than this breaks the "> 2 Hz" proof of life
 STREAM_ESTABLISHED_S = 1.0  # setpoints must have streamed this long before arming in OFFBOARD
-DISARM_PREFLIGHT_S = 10.0  # COM_DISARM_PRFLT: armed on the ground without taking off
-DISARM_LAND_S = 2.0  # COM_DISARM_LAND
-LAND_SPEED_M_S = 0.7  # MPC_LAND_SPEED
 NO_RC_SINK_M_S = 1.0  # observed: POSCTL failsafe without RC sinks at about 1 m/s
 _COM_OBL_RC_ACT_MODES = {0: "POSCTL", 1: "ALTCTL", 2: "POSCTL", 3: "RTL", 4: "LAND", 5: "HOLD"}
 
@@ -74,6 +76,8 @@ class Px4Mock(MockAutopilot):
     DEFAULT_LINK = "udpin:127.0.0.1:0"
     DEFAULT_READY_DELAY_S = 1.0
     PARAM_BYTEWISE = True
+    PARAM_TABLE = "px4.tsv"
+    HANDLED_MESSAGES = MockAutopilot.HANDLED_MESSAGES
     DEFAULT_RATES_HZ: ClassVar[dict[str, float]] = {
         "HEARTBEAT": 1.0,
         "SYS_STATUS": 2.0,
@@ -87,15 +91,15 @@ class Px4Mock(MockAutopilot):
         "HOME_POSITION": 0.5,
         "SYSTEM_TIME": 1.0,
         "POSITION_TARGET_LOCAL_NED": 10.0,
+        "VFR_HUD": 4.0,
+        "MISSION_CURRENT": 1.0,
+        "GPS_GLOBAL_ORIGIN": 0.1,
     }
-    PARAMS = (
-        ParamSpec("COM_OF_LOSS_T", 1.0),
-        ParamSpec("COM_OBL_RC_ACT", 0, is_int=True),
-        ParamSpec("COM_OBC_LOSS_T", 5.0),
-        ParamSpec("MIS_TAKEOFF_ALT", 2.5),
-        ParamSpec("COM_DISARM_PRFLT", DISARM_PREFLIGHT_S),
-        ParamSpec("MPC_LAND_SPEED", LAND_SPEED_M_S),
-    )
+
+    def _init_params(self) -> None:
+        # the vehicle's max_tilt_deg ([mock] in a profile; 35 for the built-in quad) is the
+        # tilt limit MPC_TILTMAX_AIR (SIH's default is 45), so the two always agree
+        self.params.set("MPC_TILTMAX_AIR", self.vehicle_params.max_tilt_deg)
 
     # ------------------------------------------------------------------ state
     def _on_boot(self) -> None:
@@ -111,7 +115,14 @@ class Px4Mock(MockAutopilot):
         self._setpoint: Target | None = None
         self._hold_pos = self.hold_here()
         self._takeoff_down_m = self.sim.ground_down_m - 2.5
+        self._takeoff_leg: Leg | None = None
         self._rtl_phase = ""
+        self._rtl_leg: Leg | None = None
+        self._reposition_leg: Leg | None = None
+        self._speed_override: dict[str, float] = {}
+        self._runner = MissionRunner(self, self._nav_limits, lambda: self.params.get("NAV_ACC_RAD"))
+        self._mission_land_at: tuple[float, float, float] | None = None
+        self._takeoff_refused = False
         self._last_companion_hb_s: float | None = None
         self._companion_lost = False
         self._last_target_echo = None
@@ -136,9 +147,9 @@ class Px4Mock(MockAutopilot):
         if self._mode in ("POSCTL", "ALTCTL"):
             extra |= m.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
         else:
-            extra |= m.MAV_MODE_FLAG_GUIDED_ENABLED
-            if self._mode != "OFFBOARD":
-                extra |= m.MAV_MODE_FLAG_AUTO_ENABLED
+            # OFFBOARD too: PX4 commander sets AUTO_ENABLED for every nav state that is not
+            # manual (Commander.cpp, get_base_mode / vehicle_status base mode)
+            extra |= m.MAV_MODE_FLAG_GUIDED_ENABLED | m.MAV_MODE_FLAG_AUTO_ENABLED
         return extra
 
     def _set_mode(self, mode: str) -> None:
@@ -146,11 +157,52 @@ class Px4Mock(MockAutopilot):
             return
         self._mode = mode
         self._hold_pos = self.hold_here()
+        self._reposition_leg = None
+        self._takeoff_leg = None
+        self._speed_override = {}
         if mode == "TAKEOFF":
-            self._takeoff_down_m = self.home_ned_m()[2] - self._params["MIS_TAKEOFF_ALT"]
+            self._takeoff_down_m = self.home_ned_m()[2] - self.params.get("MIS_TAKEOFF_ALT")
         if mode == "RTL":
-            self._rtl_phase = "return"
+            self._start_rtl()
+        if mode == "MISSION":
+            self._start_mission()
+        elif self.mission.state_active:
+            self.mission.state_active = False
         self._counters[f"mode_{mode}"] += 1
+
+    # ------------------------------------------------------------------ navigation
+    def _nav_limits(self) -> LegLimits:
+        """Leg limits from MPC_XY_CRUISE, MPC_ACC_HOR, MPC_Z_V_AUTO_UP/DN (+ DO_CHANGE_SPEED)."""
+        g = self.params.get
+        o = self._speed_override
+        return LegLimits(
+            o.get("xy", g("MPC_XY_CRUISE")),
+            g("MPC_ACC_HOR"),
+            o.get("up", g("MPC_Z_V_AUTO_UP")),
+            o.get("down", g("MPC_Z_V_AUTO_DN")),
+        )
+
+    def _start_rtl(self) -> None:
+        """RTL (navigator/rtl.cpp, simplified): climb to RTL_RETURN_ALT above home if lower,
+        fly home at cruise speed, descend to RTL_DESCEND_ALT, then land at MPC_LAND_SPEED."""
+        here = self.hold_here()
+        home = self.home_ned_m()
+        climb_d = min(here[2], home[2] - self.params.get("RTL_RETURN_ALT"))
+        self._rtl_phase = "climb"
+        self._rtl_leg = Leg(here, (here[0], here[1], climb_d))
+
+    def _start_mission(self) -> None:
+        self._mission_land_at = None
+        mission = self.mission
+        if mission.current_seq >= mission.count() or mission.finished:
+            mission.current_seq = 0
+        if self.armed and not self.sim.landed:
+            self._runner.start(mission.current_seq)
+        else:
+            mission.state_active = False
+
+    def _mission_valid(self) -> bool:
+        return self.mission.count() > 0
 
     # ------------------------------------------------------------------ stream rules
     def _stream_live(self) -> bool:
@@ -226,7 +278,9 @@ class Px4Mock(MockAutopilot):
             return m.MAV_LANDED_STATE_ON_GROUND
         if self._mode == "LAND" or (self._mode == "RTL" and self._rtl_phase == "land"):
             return m.MAV_LANDED_STATE_LANDING
-        if self._mode == "TAKEOFF":
+        if self._mode == "MISSION" and self._mission_land_at is not None:
+            return m.MAV_LANDED_STATE_LANDING
+        if self._mode == "TAKEOFF" and self._takeoff_leg is not None:
             return m.MAV_LANDED_STATE_TAKEOFF
         return m.MAV_LANDED_STATE_IN_AIR
 
@@ -328,7 +382,9 @@ class Px4Mock(MockAutopilot):
         self._request_mode(main, sub)
 
     # ------------------------------------------------------------------ commands
-    def _handle_command(self, msg: Any, command: int, p: tuple[float, ...]) -> int | None:
+    def _handle_command(
+        self, msg: Any, command: int, p: tuple[float, ...], cmd: Command
+    ) -> int | None:
         m = self.m
         if command == m.MAV_CMD_COMPONENT_ARM_DISARM:
             if iparam(p[0]) == 1:
@@ -339,23 +395,111 @@ class Px4Mock(MockAutopilot):
                 return m.MAV_RESULT_UNSUPPORTED
             return self._request_mode(iparam(p[1]), iparam(p[2]))
         if command == m.MAV_CMD_NAV_TAKEOFF:
-            if self.faults.refuse_mode:
-                self.statustext("Mode change denied (injected fault)", m.MAV_SEVERITY_CRITICAL)
-                return m.MAV_RESULT_DENIED
-            if not self.ready:
-                return m.MAV_RESULT_TEMPORARILY_REJECTED
-            self._offboard_intent = False
-            self._failsafe = False
-            self._set_mode("TAKEOFF")
-            if math.isfinite(p[6]):
-                _, _, home_alt = self.geodetic(self.home_ned_m())
-                self._takeoff_down_m = self.home_ned_m()[2] - (p[6] - home_alt)
-            return m.MAV_RESULT_ACCEPTED
+            return self._cmd_takeoff(cmd)
         if command == m.MAV_CMD_NAV_LAND:
             return self._request_mode(*PX4_MODES["LAND"])
         if command == m.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             return self._request_mode(*PX4_MODES["RTL"])
+        if command == m.MAV_CMD_DO_REPOSITION:
+            return self._cmd_reposition(cmd)
+        if command == m.MAV_CMD_DO_CHANGE_SPEED:
+            return self._cmd_change_speed(cmd)
+        if command == m.MAV_CMD_MISSION_START:
+            # Commander.cpp VEHICLE_CMD_MISSION_START: param1 = first item, then AUTO.MISSION
+            first = iparam(p[0], -1)
+            if 0 <= first < self.mission.count():
+                self.mission.current_seq = first
+            return self._request_mode(*PX4_MODES["MISSION"])
         return m.MAV_RESULT_UNSUPPORTED
+
+    def _alt_amsl(self, cmd: Command, z: float) -> float:
+        """A command's altitude as AMSL: COMMAND_LONG param7 is AMSL on PX4; COMMAND_INT by
+        its frame (relative frames add the home altitude)."""
+        if cmd.frame is not None and cmd.frame in (
+            self.m.MAV_FRAME_GLOBAL_RELATIVE_ALT, self.m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            self.m.MAV_FRAME_GLOBAL_TERRAIN_ALT, self.m.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+        ):  # fmt: skip
+            return self.home_alt_amsl_m() + z
+        return z
+
+    def _cmd_takeoff(self, cmd: Command) -> int:
+        m = self.m
+        if self.faults.refuse_mode:
+            self.statustext("Mode change denied (injected fault)", m.MAV_SEVERITY_CRITICAL)
+            return m.MAV_RESULT_DENIED
+        if not self.ready:
+            return m.MAV_RESULT_TEMPORARILY_REJECTED
+        self._offboard_intent = False
+        self._failsafe = False
+        self._set_mode("TAKEOFF")
+        z = cmd.p[6]
+        if math.isfinite(z):
+            down = self.local_ned(self.options.home_lat_deg, self.options.home_lon_deg,
+                                  self._alt_amsl(cmd, z))[2]  # fmt: skip
+            if down >= self.hold_here()[2] - 0.1:
+                # navigator/takeoff.cpp: a takeoff altitude below the vehicle is not flown
+                # (observed on SIH: MAVProxy "takeoff 5" sends 5 m AMSL)
+                self.statustext("Already higher than takeoff altitude", m.MAV_SEVERITY_INFO)
+                self._takeoff_down_m = self.hold_here()[2]
+                self._takeoff_refused = True
+                return m.MAV_RESULT_ACCEPTED
+            self._takeoff_down_m = down
+        self._takeoff_refused = False
+        if self.armed:
+            self._begin_takeoff()
+        return m.MAV_RESULT_ACCEPTED
+
+    def _begin_takeoff(self) -> None:
+        here = self.hold_here()
+        self._took_off = self._took_off or not self.sim.landed
+        self._takeoff_leg = Leg(here, (here[0], here[1], self._takeoff_down_m))
+
+    def _cmd_reposition(self, cmd: Command) -> int:
+        """DO_REPOSITION (navigator_main.cpp): bit 0 of param2 switches to Hold, which then
+        flies to the position (lat/lon NaN or 0 keep the current one, alt NaN keeps the
+        altitude), at param1 ground speed if > 0, yaw param4 [rad] if finite."""
+        m = self.m
+        if self.faults.refuse_mode:
+            self.statustext("Mode change denied (injected fault)", m.MAV_SEVERITY_CRITICAL)
+            return m.MAV_RESULT_DENIED
+        if iparam(cmd.p[1]) & 1 or self._mode == "HOLD":
+            if self._mode != "HOLD":
+                self._offboard_intent = False
+                self._failsafe = False
+                self._set_mode("HOLD")
+        else:
+            return m.MAV_RESULT_ACCEPTED  # not in Hold: the position is not used
+        if not self.armed or self.sim.landed:
+            return m.MAV_RESULT_ACCEPTED  # navigator ignores a reposition on the ground
+        here = self.hold_here()
+        lat, lon = cmd.lat_lon_deg
+        if math.isfinite(lat) and math.isfinite(lon) and (lat != 0.0 or lon != 0.0):
+            goal_n, goal_e, _ = self.local_ned(lat, lon, 0.0)
+        else:
+            goal_n, goal_e = here[0], here[1]
+        z = cmd.p[6]
+        goal_d = here[2]
+        if math.isfinite(z):
+            goal_d = self.local_ned(
+                lat if math.isfinite(lat) else 0.0, 0.0, self._alt_amsl(cmd, z)
+            )[2]
+        yaw = cmd.p[3] if math.isfinite(cmd.p[3]) else NAN
+        if cmd.p[0] > 0:
+            self._speed_override["xy"] = cmd.p[0]
+        self._reposition_leg = Leg(here, (goal_n, goal_e, goal_d), yaw)
+        return m.MAV_RESULT_ACCEPTED
+
+    def _cmd_change_speed(self, cmd: Command) -> int:
+        """DO_CHANGE_SPEED: param1 0/1 ground speed, 2 climb, 3 descent; param2 m/s (> 0)."""
+        m = self.m
+        kind, speed = iparam(cmd.p[0], 1), cmd.p[1]
+        if not (math.isfinite(speed) and speed > 0.0) or kind not in (0, 1, 2, 3):
+            return m.MAV_RESULT_DENIED
+        key = {0: "xy", 1: "xy", 2: "up", 3: "down"}[kind]
+        self._speed_override[key] = speed
+        if key == "xy":
+            self._runner.speed_override_m_s = speed
+        return m.MAV_RESULT_ACCEPTED
 
     def _request_mode(self, main: int, sub: int) -> int:
         m = self.m
@@ -377,6 +521,11 @@ class Px4Mock(MockAutopilot):
             self._failsafe = False
             self._set_mode("OFFBOARD")
             return m.MAV_RESULT_ACCEPTED
+        if name == "MISSION" and not self._mission_valid():
+            self.statustext(
+                "Switching to Mission is currently not available", m.MAV_SEVERITY_CRITICAL
+            )
+            return m.MAV_RESULT_TEMPORARILY_REJECTED
         self._offboard_intent = False
         self._failsafe = False
         self._set_mode(name)
@@ -402,29 +551,65 @@ class Px4Mock(MockAutopilot):
         self._took_off = not self.sim.landed
         self._landed_since_s = None
         self._hold_pos = self.hold_here()
-        if self._mode == "TAKEOFF":
-            self._takeoff_down_m = min(
-                self._takeoff_down_m, self.home_ned_m()[2] - self._params["MIS_TAKEOFF_ALT"]
-            )
         self.statustext("Armed by external command", m.MAV_SEVERITY_INFO)
+        if self._mode == "TAKEOFF":
+            alt = self.params.get("MIS_TAKEOFF_ALT")
+            if (
+                getattr(self, "_takeoff_refused", False)
+                or self._takeoff_down_m >= self.hold_here()[2] - 0.1
+            ):
+                # observed on SIH: arming in TAKEOFF after a refused altitude
+                self.statustext(f"Using default takeoff altitude: {alt:.1f} m", m.MAV_SEVERITY_INFO)
+                self._takeoff_down_m = self.home_ned_m()[2] - alt
+                self._takeoff_refused = False
+            self._begin_takeoff()
+        if self._mode == "MISSION":
+            self._mission_takeoff()
         return m.MAV_RESULT_ACCEPTED
+
+    def _mission_takeoff(self) -> None:
+        """Armed on the ground in AUTO.MISSION: PX4 takes off to max(MIS_TAKEOFF_ALT, first
+        item's altitude) (mission.cpp inserts a takeoff), then flies the items."""
+        here = self.hold_here()
+        first = self.mission.item(self.mission.current_seq)
+        goal_d = self.home_ned_m()[2] - self.params.get("MIS_TAKEOFF_ALT")
+        if first is not None:
+            g = item_goal_ned(self, first, here)
+            if g is not None:
+                goal_d = min(goal_d, g[2])
+        self._takeoff_down_m = goal_d
+        self._takeoff_leg = Leg(here, (here[0], here[1], goal_d))
+        self.mission.set_current(self.mission.current_seq, active=True)
 
     def _disarm(self, force: bool) -> int:
         m = self.m
         if not self.armed:
             return m.MAV_RESULT_ACCEPTED
         if not self.sim.landed and not force:
+            # Commander.cpp disarm(): "Disarming denied: not landed" -> TEMPORARILY_REJECTED
             self.statustext("Disarming denied: not landed", m.MAV_SEVERITY_CRITICAL)
-            return m.MAV_RESULT_DENIED
+            return m.MAV_RESULT_TEMPORARILY_REJECTED
         self._do_disarm("Disarmed by external command")
         return m.MAV_RESULT_ACCEPTED
 
-    def _do_disarm(self, why: str) -> None:
+    def _do_disarm(self, why: str, keep_mode: bool = False) -> None:
         self.armed = False
         self._failsafe = False
+        self._takeoff_leg = None
         self.statustext(why, self.m.MAV_SEVERITY_INFO)
-        if self._mode in ("LAND", "RTL", "TAKEOFF"):
+        if self._mode in ("LAND", "RTL", "TAKEOFF") and not keep_mode:
             self._set_mode("HOLD")
+
+    def on_unknown_param_set(self, name: str) -> None:
+        self.statustext(f"[pm] unknown param: {name}", self.m.MAV_SEVERITY_CRITICAL)
+
+    def _on_mission_changed(self) -> None:
+        if self._mode == "MISSION" and self.mission.count() == 0:
+            self._set_mode("HOLD")
+
+    def _on_mission_set_current(self, seq: int) -> None:
+        if self._mode == "MISSION" and self.armed and not self.sim.landed:
+            self._runner.start(seq)
 
     # ------------------------------------------------------------------ faults
     def _on_pilot_takeover(self, mode: str | None) -> None:
@@ -448,7 +633,7 @@ class Px4Mock(MockAutopilot):
         m = self.m
         t = self._t_s
         # companion (mission computer) heartbeat loss
-        obc = self._params["COM_OBC_LOSS_T"]
+        obc = self.params.get("COM_OBC_LOSS_T")
         if (
             self._last_companion_hb_s is not None
             and not self._companion_lost
@@ -464,37 +649,60 @@ class Px4Mock(MockAutopilot):
         # offboard loss failsafe
         if self._mode == "OFFBOARD":
             last = self._last_sp_s if self._last_sp_s is not None else self._arm_t_s
-            if t - last > self._params["COM_OF_LOSS_T"]:
-                action = _COM_OBL_RC_ACT_MODES.get(int(self._params["COM_OBL_RC_ACT"]), "POSCTL")
+            if t - last > self.params.get("COM_OF_LOSS_T"):
+                act = int(self.params.get("COM_OBL_RC_ACT"))
                 self.statustext("Failsafe activated", m.MAV_SEVERITY_CRITICAL)
-                if int(self._params["COM_OBL_RC_ACT"]) == 7:
+                if act == 7:
                     self._failsafe = True
                     self._do_disarm("Disarmed by failsafe")
                     return
-                self._set_mode(action)
+                self._set_mode(_COM_OBL_RC_ACT_MODES.get(act, "POSCTL"))
                 self._failsafe = True
-        if self._mode == "TAKEOFF":
+        if self._mode == "TAKEOFF" and self._takeoff_leg is not None:
             p = self.sim.estimated_position_ned_m()
-            if abs(p[2] - self._takeoff_down_m) < 0.1:
+            if self._takeoff_leg.done and abs(p[2] - self._takeoff_down_m) < 0.1:
                 h = self._hold_pos
                 self._set_mode("HOLD")
                 self._hold_pos = (h[0], h[1], self._takeoff_down_m)  # loiter at takeoff alt
-        if self._mode == "RTL" and self._rtl_phase == "return":
+        if self._mode == "MISSION" and self._takeoff_leg is not None:
             p = self.sim.estimated_position_ned_m()
-            h = self.home_ned_m()
-            if math.hypot(p[0] - h[0], p[1] - h[1]) < 0.5:
-                self._rtl_phase = "land"
-        # auto-disarm
+            if self._takeoff_leg.done and abs(p[2] - self._takeoff_down_m) < 0.2:
+                self._takeoff_leg = None
+                self._runner.start(self.mission.current_seq)
+        if self._mode == "RTL":
+            self._rtl_logic()
+        # auto-disarm (Commander.cpp auto-disarm: COM_DISARM_PRFLT / COM_DISARM_LAND)
         if self.sim.landed:
             if self._landed_since_s is None:
                 self._landed_since_s = t
             if not self._took_off:
-                if t - self._arm_t_s > self._params["COM_DISARM_PRFLT"] and self._mode != "TAKEOFF":
-                    self._do_disarm("Disarmed: no takeoff")
-            elif t - self._landed_since_s > DISARM_LAND_S:
+                climbing = self._takeoff_leg is not None
+                prflt = self.params.get("COM_DISARM_PRFLT")
+                if prflt > 0 and t - self._arm_t_s > prflt and not climbing:
+                    self._do_disarm("Disarmed: no takeoff", keep_mode=True)
+            elif t - self._landed_since_s > self.params.get("COM_DISARM_LAND") >= 0:
                 self._do_disarm("Landing detected, disarmed")
         else:
             self._landed_since_s = None
+
+    def _rtl_logic(self) -> None:
+        leg = self._rtl_leg
+        here = self.hold_here()
+        if leg is None or not leg.done:
+            return
+        if sum((here[i] - leg.goal[i]) ** 2 for i in range(3)) > 0.5**2:
+            return
+        home = self.home_ned_m()
+        if self._rtl_phase == "climb":
+            self._rtl_phase = "return"
+            self._rtl_leg = Leg(here, (home[0], home[1], here[2]))
+        elif self._rtl_phase == "return":
+            self._rtl_phase = "descend"
+            descend_d = max(here[2], home[2] - self.params.get("RTL_DESCEND_ALT"))
+            self._rtl_leg = Leg(here, (home[0], home[1], descend_d))
+        elif self._rtl_phase == "descend":
+            self._rtl_phase = "land"
+            self._rtl_leg = None
 
     def _motor_authority(self) -> float:
         spool = self.options.spool_up_s
@@ -502,33 +710,69 @@ class Px4Mock(MockAutopilot):
             return 1.0
         return min(1.0, max(0.0, (self._t_s - self._arm_t_s) / spool))
 
+    def _land_target(self, where: tuple[float, float, float]) -> Target:
+        speed = self.params.get("MPC_LAND_SPEED")
+        return Target(
+            (where[0], where[1], NAN), (0.0, 0.0, speed), (NAN, NAN, NAN), self.sim.yaw_rad
+        )
+
     def _control_target(self) -> Target | None:
         mode = self._mode
         sim = self.sim
         yaw = sim.yaw_rad
+        dt = self.TICK_S
         if mode == "OFFBOARD":
             if self._setpoint is None:
                 return self.ground_idle_target() if sim.landed else hold_target(self._hold_pos, yaw)
             return self._setpoint
+        if mode in ("TAKEOFF", "MISSION") and self._takeoff_leg is not None:
+            return self._takeoff_leg.step(dt, self._takeoff_limits())
         if mode == "TAKEOFF":
-            h = self._hold_pos
-            return Target((h[0], h[1], self._takeoff_down_m), (0.0, 0.0, NAN), (NAN, NAN, NAN), yaw)
-        if mode == "LAND" or (mode == "RTL" and self._rtl_phase == "land"):
-            h = self._hold_pos if mode == "LAND" else self.home_ned_m()
-            speed = self._params["MPC_LAND_SPEED"]
-            return Target((h[0], h[1], NAN), (0.0, 0.0, speed), (NAN, NAN, NAN), yaw)
+            return self.ground_idle_target() if sim.landed else hold_target(self._hold_pos, yaw)
+        if mode == "LAND":
+            return self._land_target(self._hold_pos)
         if mode == "RTL":
-            h = self.home_ned_m()
-            return hold_target((h[0], h[1], self._hold_pos[2]), yaw)
+            if self._rtl_phase == "land":
+                return self._land_target(self.home_ned_m())
+            if self._rtl_leg is not None:
+                return self._rtl_leg.step(dt, self._nav_limits())
+            return hold_target(self._hold_pos, yaw)
+        if mode == "MISSION":
+            if sim.landed and (not self._took_off or self._mission_land_at is not None):
+                return self.ground_idle_target()
+            if self._mission_land_at is not None:
+                return self._land_target(self._mission_land_at)
+            out = self._runner.step(dt)
+            if isinstance(out, RunnerEvent):
+                if out.kind == "rtl":
+                    self._set_mode("RTL")
+                    return hold_target(self.hold_here(), yaw)
+                self._mission_land_at = out.where or self.hold_here()
+                return self._land_target(self._mission_land_at)
+            return out
         if mode in ("POSCTL", "ALTCTL"):
             h = self._hold_pos
             if self._rc_connected:
                 return hold_target(h, yaw)
             # no RC: PX4's position mode with no stick input sinks (observed ~1 m/s)
             return Target((h[0], h[1], NAN), (0.0, 0.0, NO_RC_SINK_M_S), (NAN, NAN, NAN), yaw)
-        # HOLD
-        if sim.landed and not self._took_off:
-            return self.ground_idle_target()
+        # HOLD (with a reposition target: fly there, then loiter)
         if sim.landed:
             return self.ground_idle_target()
+        leg = self._reposition_leg
+        if leg is not None:
+            target = leg.step(dt, self._nav_limits())
+            if leg.done:
+                self._hold_pos = leg.goal
+                self._reposition_leg = None
+            return target
         return hold_target(self._hold_pos, yaw)
+
+    def _tilt_limit_deg(self) -> float:
+        return self.params.get("MPC_TILTMAX_AIR")
+
+    def _takeoff_limits(self) -> LegLimits:
+        lim = self._nav_limits()
+        return LegLimits(
+            lim.speed_m_s, lim.accel_m_s2, self.params.get("MPC_TKO_SPEED"), lim.down_m_s
+        )

@@ -137,9 +137,11 @@ def test_setpoint_loss_failsafe_posctl_sinks_then_resumes(px4: Px4Mock, mav_clie
 def test_param_protocol_and_effect_of_com_of_loss_t(px4: Px4Mock, mav_client) -> None:  # type: ignore[no-untyped-def]
     client = _connect(px4, mav_client)
     client.conn.mav.param_request_list_send(1, 1)
-    client.pump(0.05)
-    names = {m.param_id for m in client.received if m.get_type() == "PARAM_VALUE"}
+    client.pump(1.5)  # the full table (906 parameters of PX4 SIH) comes paced, ~1000/s
+    values = [m for m in client.received if m.get_type() == "PARAM_VALUE"]
+    names = {m.param_id for m in values}
     assert {"COM_OF_LOSS_T", "COM_OBL_RC_ACT", "COM_OBC_LOSS_T", "MIS_TAKEOFF_ALT"} <= names
+    assert len(names) == values[0].param_count == len(px4.params)
     client.conn.mav.param_set_send(1, 1, b"COM_OF_LOSS_T", 3.0, M.MAV_PARAM_TYPE_REAL32)
     pv = client.wait_msg("PARAM_VALUE", lambda m: m.param_id == "COM_OF_LOSS_T")
     assert pv.param_value == pytest.approx(3.0)
@@ -215,8 +217,9 @@ def test_px4_arming_refusals_and_disarm_rules(px4: Px4Mock, mav_client) -> None:
     client.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 1)  # MANUAL
     assert client.wait_ack(M.MAV_CMD_DO_SET_MODE).result == M.MAV_RESULT_UNSUPPORTED
     _airborne_offboard(client, -5.0)
-    client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0)  # in the air
-    assert client.wait_ack(M.MAV_CMD_COMPONENT_ARM_DISARM).result == M.MAV_RESULT_DENIED
+    client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0)  # in the air: as PX4's Commander
+    ack = client.wait_ack(M.MAV_CMD_COMPONENT_ARM_DISARM)
+    assert ack.result == M.MAV_RESULT_TEMPORARILY_REJECTED
     assert px4.truth().armed
     client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196)  # forced: motors stop
     assert client.wait_ack(M.MAV_CMD_COMPONENT_ARM_DISARM).result == M.MAV_RESULT_ACCEPTED
