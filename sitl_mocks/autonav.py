@@ -82,6 +82,7 @@ class MissionRunner:
         self.hold_pos: tuple[float, float, float] | None = None
         self.finished = False
         self.speed_override_m_s: float | None = None
+        self.last_goal: tuple[float, float, float] | None = None
 
     def start(self, seq: int) -> None:
         """Begin (or jump to) item ``seq``."""
@@ -92,12 +93,13 @@ class MissionRunner:
     def _begin(self, seq: int) -> None:
         mission = self.mock.mission
         here = self.mock.hold_here()
+        last_goal = self.leg.goal if self.leg is not None else here
         self.leg = None
         self.hold_until_s = None
         while True:
             item = mission.item(seq)
             if item is None:
-                self._finish(here)
+                self._finish(last_goal)  # loiter at the last waypoint
                 return
             self.seq = seq
             mission.set_current(seq, active=True)
@@ -145,7 +147,8 @@ class MissionRunner:
             self._finish(mock.hold_here())
             return hold_target(mock.hold_here(), yaw)
         if item.command == CMD_LAND:
-            goal = item_goal_ned(mock, item, mock.hold_here())
+            # lat/lon 0/0: land where the previous leg ended, not where the vehicle drifted
+            goal = item_goal_ned(mock, item, self.last_goal or mock.hold_here())
             return RunnerEvent("land", goal)
         if item.command == CMD_RTL:
             return RunnerEvent("rtl")
@@ -168,6 +171,7 @@ class MissionRunner:
         if item.command == CMD_TAKEOFF:
             radius = min(radius, 0.5)
         if leg.done and dist <= radius:
+            self.last_goal = leg.goal
             mock.mission.reached(self.seq)
             hold_s = item.param1 if item.command in (CMD_WAYPOINT, CMD_LOITER_TIME) else 0.0
             self.hold_until_s = mock.sim_time_s() + max(hold_s, 0.0)
