@@ -4,6 +4,7 @@ flown in AUTO (PX4 AUTO.MISSION, Copter AUTO), asserting the vehicle's motion.""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
@@ -17,8 +18,8 @@ from tests.integration._surface import (
     home_item,
     item,
     make_mock,
-    px4_airborne,
     pump_until,
+    px4_airborne,
     set_mode,
     upload,
 )
@@ -160,7 +161,7 @@ def test_auto_flies_the_mission_and_reports_progress(mock, mav_client) -> None: 
         if kind == "px4"
         else (mock.params.get("WPNAV_SPEED") / 100.0)
     )
-    steps = [math.dist(a[:2], b[:2]) / 0.1 for a, b in zip(track, track[1:], strict=False)]
+    steps = [math.dist(a[:2], b[:2]) / 0.1 for a, b in itertools.pairwise(track)]
     assert max(steps) <= cruise * 1.15
 
 
