@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 
 from sitl_mocks.mission import MissionItem
 from sitl_mocks.navigation import Leg, LegLimits
-from sitl_mocks.physics import NAN, Target, hold_target
+from sitl_mocks.physics import Target, hold_target
 
 if TYPE_CHECKING:
     from sitl_mocks.base import MockAutopilot
@@ -175,4 +175,6 @@ class MissionRunner:
             mock.mission.reached(self.seq)
             hold_s = item.param1 if item.command in (CMD_WAYPOINT, CMD_LOITER_TIME) else 0.0
             self.hold_until_s = mock.sim_time_s() + max(hold_s, 0.0)
-        return Target(target.position_ned_m, target.velocity_ned_m_s, (NAN, NAN, NAN), yaw)
+        return Target(
+            target.position_ned_m, target.velocity_ned_m_s, target.acceleration_ned_m_s2, yaw
+        )

@@ -48,6 +48,7 @@ class Leg:
         self.unit = [c / self.length_m for c in d] if self.length_m > 1e-9 else [0.0, 0.0, 0.0]
         self.s_m = 0.0  # distance of the target along the leg
         self.v_m_s = 0.0  # speed of the target along the leg
+        self.a_m_s2 = 0.0  # its rate of change
         self.yaw_rad = yaw_rad
 
     @property
@@ -74,11 +75,16 @@ class Leg:
         v_stop = math.sqrt(2.0 * a * remaining)
         v = min(self.v_m_s + a * dt_s, vmax, v_stop) if remaining > 0 else 0.0
         self.s_m = min(self.s_m + v * dt_s, self.length_m)
+        self.a_m_s2 = (v - self.v_m_s) / dt_s if dt_s > 0 else 0.0
         self.v_m_s = v if not self.done else 0.0
+        if self.done:
+            self.a_m_s2 = 0.0
         return self.target()
 
     def target(self) -> Target:
+        """Position on the line, velocity and acceleration along it as feed-forward."""
         u, s = self.unit, self.s_m
         p = (self.start[0] + u[0] * s, self.start[1] + u[1] * s, self.start[2] + u[2] * s)
-        v = self.v_m_s
-        return Target(p, (u[0] * v, u[1] * v, u[2] * v), (NAN, NAN, NAN), self.yaw_rad)
+        v, a = self.v_m_s, self.a_m_s2
+        return Target(p, (u[0] * v, u[1] * v, u[2] * v), (u[0] * a, u[1] * a, u[2] * a),
+                      self.yaw_rad)  # fmt: skip
