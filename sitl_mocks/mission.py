@@ -23,7 +23,7 @@ index 0 from the AHRS home), whatever was uploaded there; an empty mission has c
 ArduPilot reports the altitude frames without the ``_INT`` suffix (``AP_Mission``
 mission_cmd_to_mavlink_int: GLOBAL 0, GLOBAL_RELATIVE_ALT 3, GLOBAL_TERRAIN_ALT 10). PX4
 keeps the frame as uploaded. In the download, ``current`` is 1 on the current item
-(ArduPilot: only once one was chosen or started).
+(ArduPilot: on home, item 0, until an item is chosen or started).
 
 Items are kept as MISSION_ITEM_INT fields: x/y are degE7 for global frames (a MISSION_ITEM
 float lat/lon is rounded to degE7) and m × 1e4 for local frames.
@@ -287,9 +287,9 @@ class MissionService:
         frame = it.frame
         if self.home_is_item0:
             frame = _INT_FRAME_TO_FLOAT.get(frame, frame)
-        current = 0
-        if mtype == 0 and seq == self.current_seq and not (self.home_is_item0 and seq == 0):
-            current = 1
+        # MissionItemProtocol_Waypoints / PX4 send_mission_item: current = 1 on the current
+        # item (ArduPilot: get_current_nav_index(), 0 = home until a command is chosen)
+        current = 1 if mtype == 0 and seq == self.current_seq else 0
         return replace(it, seq=seq, frame=frame, current=current, mission_type=mtype)
 
     def _send_item(self, msg: Any, *, as_int: bool) -> None:

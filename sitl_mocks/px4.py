@@ -198,6 +198,8 @@ class Px4Mock(MockAutopilot):
             mission.current_seq = 0
         if self.armed and not self.sim.landed:
             self._runner.start(mission.current_seq)
+        elif self.armed:
+            self._mission_takeoff()  # armed on the ground: take off, then fly the items
         else:
             mission.state_active = False
 

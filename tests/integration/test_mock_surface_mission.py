@@ -52,8 +52,7 @@ def test_upload_download_roundtrip_and_clear(mock, mav_client) -> None:  # type:
     client.pump(2.2)
     kind = mock.AUTOPILOT_NAME
     items = _items(kind)
-    if kind == "px4":
-        items[0]["current"] = 1  # PX4 reports the current item (0 after an upload)
+    items[0]["current"] = 1  # the current item (0 after an upload; ArduPilot: home)
     assert upload(client, items) == M.MAV_MISSION_ACCEPTED
     got = download(client)
     assert got == items  # every field, including ArduPilot's home as item 0
