@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import struct
 
 import pytest
 
@@ -243,3 +244,32 @@ def test_mission_persists_across_reboot(mock, mav_client) -> None:  # type: igno
         (i["command"], i["x"], i["y"]) for i in items
     ]
     assert set(FIELDS) == set(got[0])
+
+
+def test_float_mission_item_and_request_for_old_clients(mock, mav_client) -> None:  # type: ignore[no-untyped-def]
+    """MISSION_ITEM (float32 lat/lon) answers and MISSION_REQUEST downloads still work."""
+    client = mav_client(mock)
+    client.heartbeat()
+    client.pump(0.2)
+    items = _items(mock.AUTOPILOT_NAME)
+    conn = client.conn
+    conn.mav.mission_count_send(1, 1, len(items), 0)
+    for _ in items:
+        req = client.wait_msg("MISSION_REQUEST_INT")
+        it = items[req.seq]
+        conn.mav.mission_item_send(
+            1, 1, it["seq"], it["frame"], it["command"], it["current"], it["autocontinue"],
+            it["param1"], it["param2"], it["param3"], it["param4"], it["x"] / 1e7, it["y"] / 1e7,
+            it["z"], 0,
+        )  # fmt: skip
+    assert client.wait_msg("MISSION_ACK").type == M.MAV_MISSION_ACCEPTED
+    stored = mock.mission.item(2)
+
+    def f32_e7(v: int) -> int:  # what survives a float32 lat/lon, as degE7
+        return round(struct.unpack("<f", struct.pack("<f", v / 1e7))[0] * 1e7)
+
+    assert (stored.x, stored.y) == (f32_e7(items[2]["x"]), f32_e7(items[2]["y"]))
+    conn.mav.mission_request_send(1, 1, 2, 0)
+    got = client.wait_msg("MISSION_ITEM", lambda m: m.seq == 2)
+    assert got.x == pytest.approx(items[2]["x"] / 1e7, abs=1e-5)  # float32 resolution
+    assert got.command == items[2]["command"]

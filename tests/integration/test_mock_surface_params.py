@@ -195,3 +195,19 @@ def test_cruise_speed_parameter_changes_the_flight(kind, mav_client) -> None:  #
         pump_until(client, mock, lambda t: abs(t.position_ned_m[0] - 30.0) < 0.3, 20.0)
     finally:
         mock.stop()
+
+
+def test_cli_param_option(capsys) -> None:  # type: ignore[no-untyped-def]
+    from sitl_mocks.__main__ import build_parser, main
+    from sitl_mocks.process import cli_args
+
+    args = build_parser().parse_args(["ardupilot", "--param", "WPNAV_SPEED=500"])
+    assert args.param == [("WPNAV_SPEED", 500.0)]
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["px4", "--param", "MPC_XY_CRUISE"])
+    assert "expected NAME=NUMBER" in capsys.readouterr().err
+    assert main(["px4", "--param", "NO_SUCH=1", "--quiet"]) == 2
+    assert "unknown parameter 'NO_SUCH'" in capsys.readouterr().err
+    argv = cli_args("px4", "udpin:127.0.0.1:0", MockOptions(params={"MPC_XY_CRUISE": 3.0}),
+                    __import__("sitl_mocks").Faults(), 1)  # fmt: skip
+    assert "--param" in argv and "MPC_XY_CRUISE=3.0" in argv

@@ -134,6 +134,41 @@ def test_copter_mission_item_current_2_is_a_guided_goto(copter, mav_client) -> N
     assert client.wait_msg("MISSION_ACK").type == M.MAV_MISSION_ERROR
 
 
+def test_copter_dronekit_simple_goto_with_float_mission_item(copter, mav_client) -> None:  # type: ignore[no-untyped-def]
+    """DroneKit's simple_goto: MISSION_ITEM (float32 lat/lon), GLOBAL_RELATIVE_ALT, current 2."""
+    client = mav_client(copter)
+    copter_airborne(client, copter, 5.0)
+    lat, lon = offset_deg(-6.0, -6.0)
+    client.conn.mav.mission_item_send(
+        1, 1, 0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_CMD_NAV_WAYPOINT, 2, 0, 0, 0, 0, 0, lat,
+        lon, 6.0,
+    )  # fmt: skip
+    assert client.wait_msg("MISSION_ACK").type == M.MAV_MISSION_ACCEPTED
+    # float32 degrees resolve ~0.4 m here: the goal is the float32-rounded point
+    pump_until(client, copter, lambda t: t.position_ned_m[2] < -5.9 and
+                   math.dist(t.position_ned_m, (-6.0, -6.0, -6.0)) < 0.6, 30.0)  # fmt: skip
+    client.pump(3.0)
+    assert math.hypot(*copter.truth().velocity_ned_m_s) < 0.05
+
+
+def test_copter_brake_and_loiter_hold_where_set(copter, mav_client) -> None:  # type: ignore[no-untyped-def]
+    client = mav_client(copter)
+    copter_airborne(client, copter, 5.0)
+    for _ in range(20):  # 2 s at 4 m/s north
+        client.setpoint((0.0, 0.0, 0.0), (4.0, 0.0, 0.0), type_mask=3527)
+        client.pump(0.1)
+    assert copter.truth().velocity_ned_m_s[0] > 3.5
+    assert set_mode(client, copter, 17) == M.MAV_RESULT_ACCEPTED  # BRAKE
+    braked_at = copter.truth().position_ned_m
+    client.pump(5.0)
+    t = copter.truth()
+    assert t.mode == "BRAKE" and math.hypot(*t.velocity_ned_m_s) < 0.1
+    assert math.dist(t.position_ned_m, braked_at) < 0.3
+    assert set_mode(client, copter, 5) == M.MAV_RESULT_ACCEPTED  # LOITER
+    client.pump(3.0)
+    assert math.dist(copter.truth().position_ned_m, t.position_ned_m) < 0.1
+
+
 # --- row: DO_CHANGE_SPEED, CONDITION_YAW, SET_ATTITUDE_TARGET ----------------------------
 @pytest.mark.parametrize("kind", ["px4", "ardupilot"])
 def test_change_speed_sets_the_goto_speed(kind, mav_client) -> None:  # type: ignore[no-untyped-def]
