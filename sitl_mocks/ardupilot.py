@@ -198,8 +198,8 @@ class ArduPilotMock(MockAutopilot):
 
     # ------------------------------------------------------------------ navigation
     def _nav_limits(self) -> LegLimits:
-        """WPNAV_SPEED, WPNAV_ACCEL, WPNAV_SPEED_UP, WPNAV_SPEED_DN [cm/s, cm/s^2] in SI,
-        or a DO_CHANGE_SPEED override."""
+        """WPNAV_SPEED, WPNAV_ACCEL, WPNAV_SPEED_UP, WPNAV_SPEED_DN, WPNAV_ACCEL_Z
+        [cm/s, cm/s^2] in SI, or a DO_CHANGE_SPEED override."""
         g = self.params.get
         o = self._speed_override
         return LegLimits(
@@ -207,6 +207,7 @@ class ArduPilotMock(MockAutopilot):
             g("WPNAV_ACCEL") / 100.0,
             o.get("up", g("WPNAV_SPEED_UP") / 100.0),
             o.get("down", g("WPNAV_SPEED_DN") / 100.0),
+            g("WPNAV_ACCEL_Z") / 100.0,
         )
 
     def _start_rtl(self) -> None:

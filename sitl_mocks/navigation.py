@@ -24,12 +24,14 @@ __all__ = ["Leg", "LegLimits"]
 
 @dataclass(frozen=True, slots=True)
 class LegLimits:
-    """Speed [m/s] and acceleration [m/s^2] limits of a leg (all > 0)."""
+    """Speed [m/s] and acceleration [m/s^2] limits of a leg (all > 0): horizontal speed and
+    acceleration, climb and descent speed, vertical acceleration (inf: as horizontal)."""
 
     speed_m_s: float
     accel_m_s2: float
     up_m_s: float
     down_m_s: float
+    accel_z_m_s2: float = math.inf
 
 
 class Leg:
@@ -68,9 +70,22 @@ class Leg:
             v = min(v, max(lim.speed_m_s, 0.05) / horiz)
         return v
 
+    def _accel_limit(self, lim: LegLimits) -> float:
+        horiz = math.hypot(self.unit[0], self.unit[1])
+        uz = abs(self.unit[2])
+        a = max(lim.accel_m_s2, 0.05) / horiz if horiz > 1e-9 else math.inf
+        if uz > 1e-9:
+            a = min(
+                a,
+                max(lim.accel_z_m_s2, 0.05) / uz
+                if math.isfinite(lim.accel_z_m_s2)
+                else (max(lim.accel_m_s2, 0.05) / uz),
+            )
+        return a if math.isfinite(a) else max(lim.accel_m_s2, 0.05)
+
     def step(self, dt_s: float, lim: LegLimits) -> Target:
         vmax = self._speed_limit(lim)
-        a = max(lim.accel_m_s2, 0.05)
+        a = self._accel_limit(lim)
         remaining = max(self.length_m - self.s_m, 0.0)
         v_stop = math.sqrt(2.0 * a * remaining)
         v = min(self.v_m_s + a * dt_s, vmax, v_stop) if remaining > 0 else 0.0

@@ -180,6 +180,7 @@ class Px4Mock(MockAutopilot):
             g("MPC_ACC_HOR"),
             o.get("up", g("MPC_Z_V_AUTO_UP")),
             o.get("down", g("MPC_Z_V_AUTO_DN")),
+            min(g("MPC_ACC_UP_MAX"), g("MPC_ACC_DOWN_MAX")),
         )
 
     def _start_rtl(self) -> None:
@@ -774,7 +775,10 @@ class Px4Mock(MockAutopilot):
         return self.params.get("MPC_TILTMAX_AIR")
 
     def _takeoff_limits(self) -> LegLimits:
+        """Takeoff: MPC_TKO_SPEED, reached over MPC_TKO_RAMP_T (PX4's takeoff ramp)."""
         lim = self._nav_limits()
-        return LegLimits(
-            lim.speed_m_s, lim.accel_m_s2, self.params.get("MPC_TKO_SPEED"), lim.down_m_s
-        )
+        g = self.params.get
+        speed = g("MPC_TKO_SPEED")
+        ramp = g("MPC_TKO_RAMP_T")
+        accel_z = min(g("MPC_ACC_UP_MAX"), speed / ramp) if ramp > 0 else g("MPC_ACC_UP_MAX")
+        return LegLimits(lim.speed_m_s, lim.accel_m_s2, speed, lim.down_m_s, accel_z)

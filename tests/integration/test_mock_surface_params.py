@@ -211,3 +211,20 @@ def test_cli_param_option(capsys) -> None:  # type: ignore[no-untyped-def]
     argv = cli_args("px4", "udpin:127.0.0.1:0", MockOptions(params={"MPC_XY_CRUISE": 3.0}),
                     __import__("sitl_mocks").Faults(), 1)  # fmt: skip
     assert "--param" in argv and "MPC_XY_CRUISE=3.0" in argv
+
+
+@pytest.mark.parametrize(("kind", "param", "scale"), [
+    ("px4", "MPC_TKO_SPEED", 1.0), ("ardupilot", "WPNAV_SPEED_UP", 100.0),
+])  # fmt: skip
+def test_takeoff_climbs_at_the_takeoff_speed_parameter(kind, param, scale, mav_client) -> None:  # type: ignore[no-untyped-def]
+    mock = make_mock(kind, params={param: 1.0 * scale})
+    try:
+        client = mav_client(mock)
+        if kind == "px4":
+            px4_airborne(client, mock, 6.0)
+        else:
+            copter_airborne(client, mock, 6.0)
+        climbs = [-m.vz for m in client.received if m.get_type() == "LOCAL_POSITION_NED"]
+        assert max(climbs) == pytest.approx(1.0, abs=0.1)  # not the default 1.5 / 2.5 m/s
+    finally:
+        mock.stop()
