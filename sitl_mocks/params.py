@@ -15,7 +15,12 @@ through PARAM_SET or ``store.set`` persist for the mock's lifetime (also across 
   (both autopilots).
 - PARAM_SET: the value is stored and echoed as PARAM_VALUE; NaN/inf is ignored
   (ArduPilot ``GCS_Param.cpp`` handle_param_set; PX4 ``mavlink_parameters.cpp``); an
-  unknown name is ignored (PX4 also sends STATUSTEXT "[pm] unknown param: NAME").
+  unknown name is ignored (PX4 also sends STATUSTEXT "[pm] unknown param: NAME"). PX4
+  refuses a PARAM_SET whose param_type is not the parameter's ("[pm] param types mismatch
+  param: NAME"); ArduPilot uses its own type whatever the message says.
+- PX4 starts a PARAM_REQUEST_LIST with its ``_HASH_CHECK`` pseudo-parameter (UINT32, index
+  -1, a CRC of the table) and answers a read by an index it lacks with "[pm] unknown param
+  ID: N"; ArduPilot answers neither.
 - Encoding: PX4 packs INT32 bytewise into the float (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_
   BYTEWISE), ArduPilot casts integers to float (PARAM_ENCODE_C_CAST) and reports the
   parameter's own type (INT8/INT16/INT32/REAL32). ArduPilot answers a PARAM_SET with
@@ -27,6 +32,7 @@ from __future__ import annotations
 import logging
 import math
 import struct
+import zlib
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -90,6 +96,8 @@ def load_table(filename: str) -> tuple[ParamDef, ...]:
         out.append(ParamDef(name, type_name, float(value)))
     return tuple(out)
 
+
+HASH_PARAM = "_HASH_CHECK"
 
 _TABLE_CACHE: dict[str, tuple[ParamDef, ...]] = {}
 
@@ -196,7 +204,7 @@ class ParamService:
     ) -> None:
         self.mock = mock
         self.store = store
-        self.bytewise = bytewise
+        self.bytewise = bytewise  # PX4: encoding, _HASH_CHECK, type check, "[pm]" texts
         self.set_reply_index = set_reply_index  # False: ArduPilot's -1 (65535) on PARAM_SET
         self._queue: deque[str] = deque()
 
@@ -229,10 +237,28 @@ class ParamService:
         )
 
     # --- handlers ---
+    def hash_check(self) -> int:
+        """PX4's _HASH_CHECK: a CRC32 over every name and encoded value (param_hash_check)."""
+        crc = 0
+        for name in self.store.names():
+            value, _ = self.encode(name)
+            crc = zlib.crc32(name.encode() + struct.pack("<f", value), crc)
+        return crc
+
+    def send_hash_check(self) -> None:
+        raw = struct.unpack("<f", struct.pack("<I", self.hash_check()))[0]
+        self.mock.send(
+            self.mock.m.MAVLink_param_value_message(
+                HASH_PARAM.encode(), raw, self.mock.m.MAV_PARAM_TYPE_UINT32, len(self.store), 65535
+            )
+        )
+
     def on_param_request_list(self, msg: Any) -> None:
         if not self.mock.targets_me(msg):
             return
         self._queue = deque(self.store.names())
+        if self.bytewise:
+            self._queue.appendleft(HASH_PARAM)
 
     def on_param_request_read(self, msg: Any) -> None:
         if not self.mock.targets_me(msg):
@@ -242,10 +268,15 @@ class ParamService:
             if name is not None:
                 self.send_value(name)
                 return
+            if self.bytewise:
+                self.mock.statustext(f"[pm] unknown param ID: {msg.param_index}")
         else:
             name = param_id(msg.param_id)
             if name in self.store:
                 self.send_value(name)
+                return
+            if self.bytewise and name == HASH_PARAM:
+                self.send_hash_check()
                 return
         self.mock.count("param_unknown")
 
@@ -256,6 +287,11 @@ class ParamService:
         if name not in self.store:
             self.mock.count("param_unknown")
             self.mock.on_unknown_param_set(name)
+            return
+        d = self.store.definition(name)
+        if self.bytewise and msg.param_type != d.mav_type:
+            self.mock.count("param_rejected")
+            self.mock.statustext(f"[pm] param types mismatch param: {name}")
             return
         value = self.decode(name, msg.param_value, msg.param_type)
         try:
@@ -268,7 +304,11 @@ class ParamService:
 
     def tick(self) -> None:
         for _ in range(min(self.LIST_PER_TICK, len(self._queue))):
-            self.send_value(self._queue.popleft())
+            name = self._queue.popleft()
+            if name == HASH_PARAM:
+                self.send_hash_check()
+            else:
+                self.send_value(name)
 
 
 def param_id(raw: Any) -> str:

@@ -604,7 +604,8 @@ class Px4Mock(MockAutopilot):
             self._set_mode("HOLD")
 
     def on_unknown_param_set(self, name: str) -> None:
-        self.statustext(f"[pm] unknown param: {name}", self.m.MAV_SEVERITY_CRITICAL)
+        # mavlink_parameters.cpp: send_statustext_info
+        self.statustext(f"[pm] unknown param: {name}", self.m.MAV_SEVERITY_INFO)
 
     def _on_mission_changed(self) -> None:
         if self._mode == "MISSION" and self.mission.count() == 0:

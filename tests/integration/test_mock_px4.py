@@ -141,7 +141,8 @@ def test_param_protocol_and_effect_of_com_of_loss_t(px4: Px4Mock, mav_client) ->
     values = [m for m in client.received if m.get_type() == "PARAM_VALUE"]
     names = {m.param_id for m in values}
     assert {"COM_OF_LOSS_T", "COM_OBL_RC_ACT", "COM_OBC_LOSS_T", "MIS_TAKEOFF_ALT"} <= names
-    assert len(names) == values[0].param_count == len(px4.params)
+    assert values[0].param_id == "_HASH_CHECK"  # PX4 sends its hash first (index -1)
+    assert len(names - {"_HASH_CHECK"}) == values[1].param_count == len(px4.params)
     client.conn.mav.param_set_send(1, 1, b"COM_OF_LOSS_T", 3.0, M.MAV_PARAM_TYPE_REAL32)
     pv = client.wait_msg("PARAM_VALUE", lambda m: m.param_id == "COM_OF_LOSS_T")
     assert pv.param_value == pytest.approx(3.0)

@@ -228,3 +228,22 @@ def test_takeoff_climbs_at_the_takeoff_speed_parameter(kind, param, scale, mav_c
         assert max(climbs) == pytest.approx(1.0, abs=0.1)  # not the default 1.5 / 2.5 m/s
     finally:
         mock.stop()
+
+
+def test_px4_param_type_check_hash_and_unknown_index(mav_client) -> None:  # type: ignore[no-untyped-def]
+    px4 = make_mock("px4")
+    try:
+        client = mav_client(px4)
+        client.heartbeat()
+        # mavlink_parameters.cpp: a PARAM_SET with the wrong type is refused
+        client.conn.mav.param_set_send(1, 1, b"MPC_XY_CRUISE", 3.0, M.MAV_PARAM_TYPE_INT32)
+        client.wait_text("[pm] param types mismatch param: MPC_XY_CRUISE")
+        assert px4.params.get("MPC_XY_CRUISE") == 5.0
+        client.conn.mav.param_request_read_send(1, 1, b"", 5000)
+        client.wait_text("[pm] unknown param ID: 5000")
+        h1 = _read(client, b"_HASH_CHECK")
+        assert (h1.param_type, h1.param_index) == (M.MAV_PARAM_TYPE_UINT32, 65535)
+        px4.params.set("MPC_XY_CRUISE", 4.0)
+        assert _read(client, b"_HASH_CHECK").param_value != h1.param_value  # tracks values
+    finally:
+        px4.stop()
