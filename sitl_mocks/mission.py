@@ -22,7 +22,9 @@ current home (MAV_FRAME_GLOBAL, altitude AMSL; ``AP_Mission::read_cmd_from_stora
 index 0 from the AHRS home), whatever was uploaded there; an empty mission has count 1.
 ArduPilot reports the altitude frames without the ``_INT`` suffix (``AP_Mission``
 mission_cmd_to_mavlink_int: GLOBAL 0, GLOBAL_RELATIVE_ALT 3, GLOBAL_TERRAIN_ALT 10). PX4
-keeps the frame as uploaded. In the download, ``current`` is 1 on the current item
+reports them in the variant of the request: ``_INT`` frames in MISSION_ITEM_INT (observed on
+SIH: frame 3 uploaded comes back as 6; ``mavlink_mission.cpp`` format_mavlink_mission_item
+in int mode), plain ones in MISSION_ITEM. In the download, ``current`` is 1 on the current item
 (ArduPilot: on home, item 0, until an item is chosen or started).
 
 Items are kept as MISSION_ITEM_INT fields: x/y are degE7 for global frames (a MISSION_ITEM
@@ -46,7 +48,8 @@ log = logging.getLogger(__name__)
 
 RETRY_S = 0.5
 RETRIES = 5
-_INT_FRAME_TO_FLOAT = {5: 0, 6: 3, 11: 10}  # GLOBAL_INT -> GLOBAL, ... (ArduPilot download)
+_INT_FRAME_TO_FLOAT = {5: 0, 6: 3, 11: 10}  # GLOBAL_INT -> GLOBAL, ...
+_FLOAT_FRAME_TO_INT = {v: k for k, v in _INT_FRAME_TO_FLOAT.items()}
 _LOCAL_FRAMES = {1, 7, 8, 9, 12, 20, 21}
 
 
@@ -276,7 +279,7 @@ class MissionService:
     def on_mission_request(self, msg: Any) -> None:
         self._send_item(msg, as_int=False)
 
-    def _download_item(self, mtype: int, seq: int) -> MissionItem | None:
+    def _download_item(self, mtype: int, seq: int, as_int: bool = True) -> MissionItem | None:
         if mtype == 0:
             it = self.item(seq)
         else:
@@ -285,8 +288,10 @@ class MissionService:
         if it is None:
             return None
         frame = it.frame
-        if self.home_is_item0:
+        if self.home_is_item0 or not as_int:
             frame = _INT_FRAME_TO_FLOAT.get(frame, frame)
+        else:
+            frame = _FLOAT_FRAME_TO_INT.get(frame, frame)
         # MissionItemProtocol_Waypoints / PX4 send_mission_item: current = 1 on the current
         # item (ArduPilot: get_current_nav_index(), 0 = home until a command is chosen)
         current = 1 if mtype == 0 and seq == self.current_seq else 0
@@ -299,7 +304,7 @@ class MissionService:
         mtype = self._mtype(msg)
         if mtype is None:
             return
-        it = self._download_item(mtype, msg.seq)
+        it = self._download_item(mtype, msg.seq, as_int)
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         if it is None:
             self._ack(msg, m.MAV_MISSION_INVALID_SEQUENCE, mtype)

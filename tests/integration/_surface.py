@@ -139,3 +139,14 @@ def pump_until(client: Any, mock: Any, predicate: Any, timeout_s: float) -> Any:
         client.pump(0.1)
         waited += 0.1
     raise AssertionError(f"condition not met within {timeout_s} s sim; last truth {mock.truth()}")
+
+
+_TO_INT = {0: 5, 3: 6, 10: 11}
+_TO_FLOAT = {v: k for k, v in _TO_INT.items()}
+
+
+def as_reported(kind: str, items: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """What a MISSION_ITEM_INT download gives back for uploaded ``items``: PX4 reports the
+    altitude frames as their _INT variants (SIH: 3 comes back as 6), ArduPilot without."""
+    table = _TO_INT if kind == "px4" else _TO_FLOAT
+    return [dict(it, frame=table.get(it["frame"], it["frame"])) for it in items]

@@ -18,7 +18,15 @@ from typing import Any
 import pytest
 
 from sitl_mocks import ArduPilotMock, MockOptions, Px4Mock
-from tests.integration._surface import FIELDS, HOME_ALT, download, home_item, item, offset_deg
+from tests.integration._surface import (
+    FIELDS,
+    HOME_ALT,
+    as_reported,
+    download,
+    home_item,
+    item,
+    offset_deg,
+)
 from tests.integration._surface import upload as pymavlink_upload
 
 mavsdk = pytest.importorskip("mavsdk")
@@ -177,6 +185,8 @@ def _mission(kind: str) -> list[dict[str, Any]]:
 def test_mission_roundtrip_mavsdk_and_pymavlink(kind: str, mav_client) -> None:  # type: ignore[no-untyped-def]
     cls = Px4Mock if kind == "px4" else ArduPilotMock
     items = _mission(kind)
+    # every field comes back; only the altitude frame is spelled the autopilot's way
+    # (PX4 SIH: 3 -> 6, DESIGN.md; ArduPilot: _INT frames -> plain)
     with cls(options=MockOptions(speedup=SPEEDUP)) as mock:
         # MAVSDK uploads, pymavlink downloads
         s = Sdk(mock)
@@ -186,7 +196,8 @@ def test_mission_roundtrip_mavsdk_and_pymavlink(kind: str, mav_client) -> None: 
             s.close()
         client = mav_client(mock)
         client.heartbeat()
-        assert download(client) == items
+        by_pymavlink = download(client)
+        assert by_pymavlink == as_reported(kind, items)
         # pymavlink uploads another, MAVSDK downloads it
         other = [dict(d) for d in items]
         other[-1]["x"] += 1234
@@ -199,7 +210,7 @@ def test_mission_roundtrip_mavsdk_and_pymavlink(kind: str, mav_client) -> None: 
         try:
             mission_raw = s.plugin(MissionRaw)
             got = [_dict(it) for it in mission_raw.download_mission()]
-            assert got == other
+            assert got == as_reported(kind, other)
             mission_raw.clear_mission()
             assert mock.mission.count() == (1 if kind == "ardupilot" else 0)
         finally:

@@ -14,6 +14,7 @@ from tests.integration._surface import (
     FIELDS,
     M,
     arm,
+    as_reported,
     copter_airborne,
     download,
     home_item,
@@ -56,7 +57,14 @@ def test_upload_download_roundtrip_and_clear(mock, mav_client) -> None:  # type:
     items[0]["current"] = 1  # the current item (0 after an upload; ArduPilot: home)
     assert upload(client, items) == M.MAV_MISSION_ACCEPTED
     got = download(client)
-    assert got == items  # every field, including ArduPilot's home as item 0
+    assert got == as_reported(kind, items)  # every field, ArduPilot's home as item 0 too
+    assert [g["frame"] for g in got[-3:]] == [6 if kind == "px4" else 3] * 3
+    # the other altitude-frame spelling comes back the same way
+    client.conn.mav.mission_clear_all_send(1, 1, 0)
+    client.wait_msg("MISSION_ACK")
+    int_items = [dict(it, frame={3: 6}.get(it["frame"], it["frame"])) for it in items]
+    assert upload(client, int_items) == M.MAV_MISSION_ACCEPTED
+    assert download(client) == got
     # MISSION_CURRENT: total follows the mission
     cur = client.wait_msg("MISSION_CURRENT", timeout_s=1.5)
     assert cur.total == len(items)
@@ -77,7 +85,7 @@ def test_fence_and_rally_lists_are_separate(mock, mav_client) -> None:  # type: 
     client.pump(0.5)
     rally = [dict(item(0, M.MAV_CMD_NAV_RALLY_POINT, 20.0, 5.0, 10.0), mission_type=2)]
     assert upload(client, rally, mission_type=2) == M.MAV_MISSION_ACCEPTED
-    assert download(client, mission_type=2) == rally
+    assert download(client, mission_type=2) == as_reported(mock.AUTOPILOT_NAME, rally)
     assert download(client, mission_type=1) == []  # fence: empty, answered (MAVProxy fence list)
     mission = download(client, mission_type=0)
     assert len(mission) == (1 if mock.AUTOPILOT_NAME == "ardupilot" else 0)
