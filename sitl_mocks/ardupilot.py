@@ -581,7 +581,8 @@ class ArduPilotMock(MockAutopilot):
             roll = pitch = 0.0
             yaw = NAN
         else:
-            if abs(math.sqrt(w * w + x * x + y * y + z * z) - 1.0) > 1e-3:
+            norm = math.sqrt(w * w + x * x + y * y + z * z)
+            if not (math.isfinite(norm) and abs(norm - 1.0) <= 1e-3):  # is_unit_length()
                 self._guided_stop()
                 return
             roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
@@ -592,6 +593,9 @@ class ArduPilotMock(MockAutopilot):
         ax_h = -g * math.tan(max(-lim, min(lim, pitch)))
         ay_h = g * math.tan(max(-lim, min(lim, roll)))
         c, s_ = math.cos(self.sim.yaw_rad), math.sin(self.sim.yaw_rad)
+        if not math.isfinite(msg.thrust):
+            self._guided_stop()
+            return
         thrust = max(0.0, min(1.0, msg.thrust))
         if thrust >= 0.5:
             climb = (thrust - 0.5) * 2.0 * self.params.get("WPNAV_SPEED_UP") / 100.0

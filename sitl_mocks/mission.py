@@ -196,7 +196,17 @@ class MissionService:
             self.mock.count("mission_item_out_of_sequence")
             self._request(expected)
             return
-        up.items.append(self._to_item(msg, is_int))
+        new = self._to_item(msg, is_int)
+        bad = self._invalid(new)
+        if bad is not None:
+            # the upload is refused with the field named (PX4 mavlink_mission.cpp
+            # parse_mavlink_mission_item, ArduPilot mavlink_int_to_mission_cmd)
+            self._upload = None
+            self.mock.count("mission_item_invalid")
+            self.mock.statustext(f"Mission item {msg.seq} rejected: {bad[1]}")
+            self._ack(msg, bad[0], up.mission_type)
+            return
+        up.items.append(new)
         up.retries = 0
         if len(up.items) < up.count:
             self._request(len(up.items))
@@ -208,6 +218,8 @@ class MissionService:
     def _to_item(self, msg: Any, is_int: bool) -> MissionItem:
         if is_int:
             x, y = int(msg.x), int(msg.y)
+        elif not (math.isfinite(msg.x) and math.isfinite(msg.y)):
+            x = y = 2**31 - 1  # refused by _invalid
         elif msg.frame in _LOCAL_FRAMES:
             x, y = round(msg.x * 1e4), round(msg.y * 1e4)
         else:
@@ -216,6 +228,21 @@ class MissionService:
             msg.seq, msg.frame, msg.command, msg.current, msg.autocontinue, msg.param1,
             msg.param2, msg.param3, msg.param4, x, y, float(msg.z), self._mtype(msg) or 0,
         )  # fmt: skip
+
+    def _invalid(self, it: MissionItem) -> tuple[int, str] | None:
+        """(MAV_MISSION_RESULT, reason) for an item the autopilot would refuse, else None."""
+        m = self.mock.m
+        if not all(math.isfinite(v) for v in (it.param1, it.param2, it.param3)):
+            return m.MAV_MISSION_INVALID_PARAM1, "param1-3 must be finite"
+        if it.frame in _LOCAL_FRAMES:
+            return None
+        if not math.isfinite(it.z):
+            return m.MAV_MISSION_INVALID_PARAM7, f"altitude {it.z!r} is not finite"
+        if abs(it.x) > 900_000_000:
+            return m.MAV_MISSION_INVALID_PARAM5_X, f"latitude {it.x / 1e7!r} out of range"
+        if abs(it.y) > 1_800_000_000:
+            return m.MAV_MISSION_INVALID_PARAM6_Y, f"longitude {it.y / 1e7!r} out of range"
+        return None
 
     def _store(self, mtype: int, items: list[MissionItem]) -> None:
         if self.home_is_item0 and mtype == 0:

@@ -476,7 +476,8 @@ class Px4Mock(MockAutopilot):
             return m.MAV_RESULT_ACCEPTED  # navigator ignores a reposition on the ground
         here = self.hold_here()
         lat, lon = cmd.lat_lon_deg
-        if math.isfinite(lat) and math.isfinite(lon) and (lat != 0.0 or lon != 0.0):
+        valid = math.isfinite(lat) and math.isfinite(lon) and abs(lat) <= 90 and abs(lon) <= 180
+        if valid and (lat != 0.0 or lon != 0.0):  # INT32_MAX / NaN / 0: keep the position
             goal_n, goal_e, _ = self.local_ned(lat, lon, 0.0)
         else:
             goal_n, goal_e = here[0], here[1]
@@ -484,7 +485,7 @@ class Px4Mock(MockAutopilot):
         goal_d = here[2]
         if math.isfinite(z):
             goal_d = self.local_ned(
-                lat if math.isfinite(lat) else 0.0, 0.0, self._alt_amsl(cmd, z)
+                self.options.home_lat_deg, self.options.home_lon_deg, self._alt_amsl(cmd, z)
             )[2]
         yaw = cmd.p[3] if math.isfinite(cmd.p[3]) else NAN
         if cmd.p[0] > 0:

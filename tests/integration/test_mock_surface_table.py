@@ -474,3 +474,50 @@ def test_rtl_climbs_returns_and_lands_at_home(kind, mav_client) -> None:  # type
         assert top == pytest.approx(return_alt, abs=0.5)
     finally:
         mock.stop()
+
+
+# --- bad input: refused with a reason, never flown -------------------------------------------
+@pytest.mark.parametrize("kind", ["px4", "ardupilot"])
+def test_bad_mission_items_are_refused_naming_the_field(kind, mav_client) -> None:  # type: ignore[no-untyped-def]
+    mock = make_mock(kind)
+    try:
+        client = mav_client(mock)
+        client.heartbeat()
+        for x, z, result, word in (
+            (2**31 - 1, 5.0, M.MAV_MISSION_INVALID_PARAM5_X, "latitude"),
+            (473_977_420, math.nan, M.MAV_MISSION_INVALID_PARAM7, "altitude"),
+        ):
+            client.conn.mav.mission_count_send(1, 1, 1, 0)
+            client.wait_msg("MISSION_REQUEST_INT")
+            client.conn.mav.mission_item_int_send(
+                1, 1, 0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0,
+                0, 0, x, 85_455_940, z,
+            )  # fmt: skip
+            assert client.wait_msg("MISSION_ACK").type == result
+            assert any(word in t for t in client.texts())
+        assert mock.mission.count() == (1 if kind == "ardupilot" else 0)
+    finally:
+        mock.stop()
+
+
+def test_copter_nan_attitude_target_stops_instead_of_flying_nan(copter, mav_client) -> None:  # type: ignore[no-untyped-def]
+    client = mav_client(copter)
+    copter_airborne(client, copter, 5.0)
+    for q, thrust in (((math.nan, 0.0, 0.0, 0.0), 0.5), ((1.0, 0.0, 0.0, 0.0), math.nan)):
+        client.conn.mav.set_attitude_target_send(0, 1, 1, 0b00000111, q, 0, 0, 0, thrust)
+        client.pump(1.0)
+        t = copter.truth()
+        assert all(math.isfinite(v) for v in (*t.position_ned_m, *t.velocity_ned_m_s))
+        assert math.dist(t.position_ned_m, (0.0, 0.0, -5.0)) < 0.2  # stopped and held
+
+
+def test_px4_reposition_with_unused_int32_max_keeps_the_position(px4, mav_client) -> None:  # type: ignore[no-untyped-def]
+    client = mav_client(px4)
+    px4_airborne(client, px4, 5.0)
+    client.conn.mav.command_int_send(
+        1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 1, 0,
+        math.nan, 2**31 - 1, 2**31 - 1, 9.0,
+    )  # fmt: skip
+    assert client.wait_ack(M.MAV_CMD_DO_REPOSITION).result == M.MAV_RESULT_ACCEPTED
+    pump_until(client, px4, lambda t: abs(t.position_ned_m[2] + 9.0) < 0.1, 15.0)
+    assert math.hypot(*px4.truth().position_ned_m[:2]) < 0.1  # only the altitude changed
