@@ -10,6 +10,7 @@ Frames: local NED (x north, y east, z down), SI units. See sitl_mocks/README.md.
 
 from sitl_mocks.ardupilot import COPTER_MODES, ArduPilotMock
 from sitl_mocks.base import MockAutopilot, Truth
+from sitl_mocks.mission import MissionItem
 from sitl_mocks.options import (
     FAULT_KINDS,
     Faults,
@@ -19,6 +20,7 @@ from sitl_mocks.options import (
     VehicleParams,
     load_vehicle,
 )
+from sitl_mocks.params import ParamError, ParamStore
 from sitl_mocks.process import MockProcess
 from sitl_mocks.px4 import PX4_MODES, Px4Mock
 
@@ -28,10 +30,13 @@ __all__ = [
     "PX4_MODES",
     "ArduPilotMock",
     "Faults",
+    "MissionItem",
     "MockAutopilot",
     "MockConfigError",
     "MockOptions",
     "MockProcess",
+    "ParamError",
+    "ParamStore",
     "Px4Mock",
     "ScheduledFault",
     "Truth",

@@ -87,7 +87,10 @@ class Leg:
         vmax = self._speed_limit(lim)
         a = self._accel_limit(lim)
         remaining = max(self.length_m - self.s_m, 0.0)
-        v_stop = math.sqrt(2.0 * a * remaining)
+        # the largest speed from which a stop at ``a`` still ends at the goal, for steps of
+        # dt (v dt / 2 + v^2 / 2a <= remaining); the continuous sqrt(2 a d) overshoots a
+        h = 0.5 * a * dt_s
+        v_stop = -h + math.sqrt(h * h + 2.0 * a * remaining)
         v = min(self.v_m_s + a * dt_s, vmax, v_stop) if remaining > 0 else 0.0
         self.s_m = min(self.s_m + v * dt_s, self.length_m)
         self.a_m_s2 = (v - self.v_m_s) / dt_s if dt_s > 0 else 0.0
