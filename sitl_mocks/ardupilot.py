@@ -752,15 +752,22 @@ class ArduPilotMock(MockAutopilot):
             )
             return m.MAV_RESULT_FAILED
         if name == "AUTO":
-            # ModeAuto::init: a mission beyond home, and no start on the ground without a
-            # takeoff as first command (AP_Mission::starts_with_takeoff_cmd)
-            if self.mission.count() <= 1:
-                self.statustext("No Mission. Can't set AUTO.", m.MAV_SEVERITY_WARNING)
-                return m.MAV_RESULT_FAILED
+            # ModeAuto::init (mode_auto.cpp): a mission beyond home, and no start on the
+            # ground without a takeoff first (AP_Mission::starts_with_takeoff_cmd); a failed
+            # init is reported by Copter::set_mode as "Mode change to AUTO failed: init failed"
             first = self.mission.item(max(self.mission.current_seq, 1))
-            if self.armed and self.sim.landed and (first is None or first.command != CMD_TAKEOFF):
+            if (
+                self.mission.count() > 1
+                and self.armed
+                and self.sim.landed
+                and (first is None or first.command != CMD_TAKEOFF)
+            ):
                 self.statustext("Auto: Missing Takeoff Cmd", m.MAV_SEVERITY_CRITICAL)
-                return m.MAV_RESULT_FAILED
+            elif self.mission.count() > 1:
+                self._set_mode(name)
+                return m.MAV_RESULT_ACCEPTED
+            self.statustext("Mode change to AUTO failed: init failed", m.MAV_SEVERITY_WARNING)
+            return m.MAV_RESULT_FAILED
         self._set_mode(name)
         return m.MAV_RESULT_ACCEPTED
 

@@ -209,7 +209,7 @@ def test_auto_refusals(mock, mav_client) -> None:  # type: ignore[no-untyped-def
         assert mock.truth().mode == "HOLD"
         return
     assert set_mode(client, mock, 3) == M.MAV_RESULT_FAILED
-    assert any("No Mission" in t for t in client.texts())
+    assert any("Mode change to AUTO failed: init failed" in t for t in client.texts())
     # armed on the ground with a mission that does not start with a takeoff
     items = [home_item(), item(1, WP, 5.0, 0.0, 5.0)]
     assert upload(client, items) == M.MAV_MISSION_ACCEPTED
