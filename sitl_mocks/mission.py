@@ -24,8 +24,10 @@ ArduPilot reports the altitude frames without the ``_INT`` suffix (``AP_Mission`
 mission_cmd_to_mavlink_int: GLOBAL 0, GLOBAL_RELATIVE_ALT 3, GLOBAL_TERRAIN_ALT 10). PX4
 reports them in the variant of the request: ``_INT`` frames in MISSION_ITEM_INT (observed on
 SIH: frame 3 uploaded comes back as 6; ``mavlink_mission.cpp`` format_mavlink_mission_item
-in int mode), plain ones in MISSION_ITEM. In the download, ``current`` is 1 on the current item
-(ArduPilot: on home, item 0, until an item is chosen or started).
+in int mode), plain ones in MISSION_ITEM. In the download, PX4 sets ``current`` on the
+current item; ArduPilot forces autocontinue to 1 and sets ``current`` where the item's
+command id equals the running nav command's index (its own quirk,
+``MissionItemProtocol_Waypoints::get_item``), so 0 everywhere before AUTO starts.
 
 Items are kept as MISSION_ITEM_INT fields: x/y are degE7 for global frames (a MISSION_ITEM
 float lat/lon is rounded to degE7) and m × 1e4 for local frames.
@@ -214,6 +216,8 @@ class MissionService:
         self._upload = None
         self._store(up.mission_type, up.items)
         self._ack(msg, self.mock.m.MAV_MISSION_ACCEPTED, up.mission_type)
+        if self.home_is_item0 and up.mission_type == 0:
+            self.mock.statustext("Flight plan received")  # MissionItemProtocol_Waypoints
 
     def _to_item(self, msg: Any, is_int: bool) -> MissionItem:
         if is_int:
@@ -277,6 +281,8 @@ class MissionService:
             self.mock.count("mission_upload_timeouts")
             self._upload = None
             m = self.mock.m
+            if self.home_is_item0:
+                self.mock.statustext("Mission upload timeout", m.MAV_SEVERITY_WARNING)
             self.mock.send(
                 m.MAVLink_mission_ack_message(
                     up.partner[0], up.partner[1], m.MAV_MISSION_OPERATION_CANCELLED,
@@ -319,10 +325,22 @@ class MissionService:
             frame = _INT_FRAME_TO_FLOAT.get(frame, frame)
         else:
             frame = _FLOAT_FRAME_TO_INT.get(frame, frame)
-        # MissionItemProtocol_Waypoints / PX4 send_mission_item: current = 1 on the current
-        # item (ArduPilot: get_current_nav_index(), 0 = home until a command is chosen)
-        current = 1 if mtype == 0 and seq == self.current_seq else 0
-        return replace(it, seq=seq, frame=frame, current=current, mission_type=mtype)
+        autocontinue = it.autocontinue
+        if self.home_is_item0:
+            # MissionItemProtocol_Waypoints::get_item: autocontinue is always 1, and current
+            # is 1 where the item's *command id* equals the index of the nav command being
+            # executed (``cmd.id == get_current_nav_cmd().index``, as ArduPilot has it); no
+            # command runs before AUTO starts (index AP_MISSION_CMD_INDEX_NONE)
+            autocontinue = 1
+            running = mtype == 0 and self.state_active and not self.finished
+            current = 1 if running and it.command == self.current_seq else 0
+        else:
+            # PX4 mavlink_mission.cpp: current = 1 on the current item
+            current = 1 if mtype == 0 and seq == self.current_seq else 0
+        return replace(
+            it, seq=seq, frame=frame, current=current, autocontinue=autocontinue,
+            mission_type=mtype,
+        )  # fmt: skip
 
     def _send_item(self, msg: Any, *, as_int: bool) -> None:
         if not self.mock.targets_me(msg):

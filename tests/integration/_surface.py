@@ -147,6 +147,10 @@ _TO_FLOAT = {v: k for k, v in _TO_INT.items()}
 
 def as_reported(kind: str, items: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """What a MISSION_ITEM_INT download gives back for uploaded ``items``: PX4 reports the
-    altitude frames as their _INT variants (SIH: 3 comes back as 6), ArduPilot without."""
-    table = _TO_INT if kind == "px4" else _TO_FLOAT
-    return [dict(it, frame=table.get(it["frame"], it["frame"])) for it in items]
+    altitude frames as their _INT variants (SIH: 3 comes back as 6), ArduPilot without, and
+    ArduPilot's own current/autocontinue (MissionItemProtocol_Waypoints::get_item)."""
+    if kind == "px4":
+        return [dict(it, frame=_TO_INT.get(it["frame"], it["frame"])) for it in items]
+    # ArduPilot before AUTO starts: current 0 everywhere, autocontinue 1 (get_item)
+    return [dict(it, frame=_TO_FLOAT.get(it["frame"], it["frame"]), current=0, autocontinue=1)
+            for it in items]  # fmt: skip

@@ -56,6 +56,7 @@ def test_upload_download_roundtrip_and_clear(mock, mav_client) -> None:  # type:
     items = _items(kind)
     items[0]["current"] = 1  # the current item (0 after an upload; ArduPilot: home)
     assert upload(client, items) == M.MAV_MISSION_ACCEPTED
+    assert ("Flight plan received" in client.texts()) == (kind == "ardupilot")
     got = download(client)
     assert got == as_reported(kind, items)  # every field, ArduPilot's home as item 0 too
     assert [g["frame"] for g in got[-3:]] == [6 if kind == "px4" else 3] * 3
