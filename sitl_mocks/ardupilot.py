@@ -22,7 +22,12 @@ from typing import Any, ClassVar
 from pymavlink.dialects.v20 import ardupilotmega
 
 from sitl_mocks.base import MockAutopilot, ParamSpec, iparam
-from sitl_mocks.physics import NAN, Target, hold_target
+from sitl_mocks.physics import NAN, Target, VehicleSim, hold_target
+from sitl_mocks.posctl_ardupilot import (
+    ARDUCOPTER_PARAM_DEFAULTS,
+    ArduCopterPosControl,
+    stopping_point,
+)
 from sitl_mocks.px4 import FORCE_ARM_MAGIC
 
 __all__ = ["COPTER_MODES", "ArduPilotMock"]
@@ -100,7 +105,18 @@ class ArduPilotMock(MockAutopilot):
         ParamSpec("DISARM_DELAY", 10, is_int=True),
         ParamSpec("LAND_SPEED", 50, is_int=True),  # [cm/s]
         ParamSpec("RTL_ALT", 1500, is_int=True),  # [cm]
+        # position controller (sitl_mocks.posctl_ardupilot), real names and defaults
+        *(
+            ParamSpec(name, value, is_int=name == "ANGLE_MAX")
+            for name, value in ARDUCOPTER_PARAM_DEFAULTS.items()
+        ),
     )
+
+    def _make_vehicle(self) -> VehicleSim:
+        sim = super()._make_vehicle()
+        # AC_PosControl + attitude response, reading the served parameters every step
+        sim.controller = ArduCopterPosControl(self._params)
+        return sim
 
     # ------------------------------------------------------------------ state
     def _on_boot(self) -> None:
@@ -160,9 +176,12 @@ class ArduPilotMock(MockAutopilot):
         self._counters[f"mode_{mode}"] += 1
 
     def _guided_stop(self) -> None:
-        """ModeGuided::init(true): hold at the current position."""
+        """ModeGuided::init(true): hold at the stopping point (``pos_control_start``)."""
         self._gt_submode = "pos"
         self._gt_p = list(self.hold_here())
+        if self.armed and not self.sim.landed:
+            v = self.sim.velocity_ned_m_s
+            self._gt_p = list(stopping_point(self.hold_here(), (v[0], v[1], v[2]), self._params))
         self._gt_v = [0.0, 0.0, 0.0]
         self._gt_a = [0.0, 0.0, 0.0]
         self._gt_yaw = self.sim.yaw_rad
@@ -534,8 +553,11 @@ class ArduPilotMock(MockAutopilot):
         if mode == "GUIDED":
             if not self._flying and sim.landed:
                 return self.ground_idle_target()
+            # velocity/acceleration targets have no position to shape toward
+            # (input_vel_accel_NE_cm: the desired position follows the desired velocity)
+            pos = (NAN, NAN, NAN) if self._gt_submode in ("velaccel", "accel") else self._gt_p
             return Target(
-                tuple(self._gt_p),  # type: ignore[arg-type]
+                tuple(pos),  # type: ignore[arg-type]
                 tuple(self._gt_v),  # type: ignore[arg-type]
                 tuple(self._gt_a),  # type: ignore[arg-type]
                 self._gt_yaw,

@@ -48,6 +48,8 @@ class VehicleParams:
     max_thrust_n: float = 30.0
     max_tilt_deg: float = 35.0
     thrust_time_constant_s: float = 0.05
+    #: quadratic drag on the air-relative velocity: D = -kq |v - wind| (v - wind) [kg/m]
+    drag_quadratic_kg_m: float = 0.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -60,10 +62,10 @@ class VehicleParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise MockConfigError(f"vehicle {name} must be finite and > 0, got {value!r}")
-        if not (math.isfinite(self.drag_kg_s) and self.drag_kg_s >= 0.0):
-            raise MockConfigError(
-                f"vehicle drag_kg_s must be finite and >= 0, got {self.drag_kg_s!r}"
-            )
+        for name in ("drag_kg_s", "drag_quadratic_kg_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise MockConfigError(f"vehicle {name} must be finite and >= 0, got {value!r}")
         if self.max_tilt_deg >= 90.0:
             raise MockConfigError(f"vehicle max_tilt_deg must be < 90, got {self.max_tilt_deg!r}")
         weight_n = self.mass_kg * self.gravity_m_s2
@@ -75,15 +77,16 @@ class VehicleParams:
 
 
 _VEHICLE_KEYS = {"mass_kg", "drag_kg_s", "gravity_m_s2", "max_thrust_n"}
-_MOCK_KEYS = {"max_tilt_deg", "thrust_time_constant_s"}
+_MOCK_KEYS = {"max_tilt_deg", "thrust_time_constant_s", "drag_quadratic_kg_m"}
 
 
 def load_vehicle(path: str | Path | None) -> VehicleParams:
     """Read a vehicle profile (``configs/vehicles/*.toml``); ``None`` gives the built-in quad.
 
     Table ``[vehicle]`` supplies mass_kg, drag_kg_s, gravity_m_s2, max_thrust_n (other
-    planner keys are ignored); table ``[mock]`` supplies max_tilt_deg and
-    thrust_time_constant_s. An unknown key in ``[mock]`` is an error naming the key.
+    planner keys are ignored); table ``[mock]`` supplies max_tilt_deg,
+    thrust_time_constant_s and drag_quadratic_kg_m. An unknown key in ``[mock]`` is an
+    error naming the key.
     """
     if path is None:
         return VehicleParams()

@@ -11,6 +11,13 @@ Controller (what an autopilot's multicopter position controller does, simplified
 ``T_cmd = m (a_cmd - g) + kd v`` (the drag of the vehicle's own velocity is a known
 model term; wind is not known and is removed by the integral). Setpoint fields that
 are NaN are not controlled, as in PX4's trajectory_setpoint.
+
+An autopilot's own position controller can replace that generic cascade: set
+``VehicleSim.controller`` to an :class:`AccelController` (``sitl_mocks.posctl_ardupilot``,
+``sitl_mocks.posctl_px4``). It returns the specific thrust (thrust / mass, NED, gravity
+included) and does its own tilt limiting; the physics then only bounds the thrust by
+what the rotors can give and applies the thrust lag and the drag (linear ``drag_kg_s``
+plus quadratic ``drag_quadratic_kg_m``, both on the air-relative velocity).
 """
 
 from __future__ import annotations
@@ -18,10 +25,18 @@ from __future__ import annotations
 import math
 import random
 from dataclasses import dataclass
+from typing import Protocol
 
 from sitl_mocks.options import VehicleParams
 
-__all__ = ["ControllerGains", "Target", "VehicleSim", "gains_for", "hold_target"]
+__all__ = [
+    "AccelController",
+    "ControllerGains",
+    "Target",
+    "VehicleSim",
+    "gains_for",
+    "hold_target",
+]
 
 NAN = math.nan
 
@@ -39,6 +54,24 @@ class Target:
     acceleration_ned_m_s2: tuple[float, float, float] = (NAN, NAN, NAN)
     yaw_rad: float = NAN
     yaw_rate_rad_s: float = NAN
+
+
+class AccelController(Protocol):
+    """An autopilot's position controller as the physics sees it (NED, SI units)."""
+
+    def reset(self) -> None:
+        """Motors off / disarmed: forget the controller state."""
+
+    def update(
+        self,
+        dt: float,
+        target: Target,
+        pos: tuple[float, float, float],
+        vel: tuple[float, float, float],
+    ) -> tuple[float, float, float]:
+        """Specific thrust (thrust / mass) [m/s^2] in NED, gravity included, for the
+        estimated position ``pos`` [m] and velocity ``vel`` [m/s]."""
+        ...
 
 
 def hold_target(position_ned_m: tuple[float, float, float], yaw_rad: float = NAN) -> Target:
@@ -92,6 +125,7 @@ class VehicleSim:
     ) -> None:
         self.params = params
         self.gains = gains or gains_for(params)
+        self.controller: AccelController | None = None
         self.rng = rng
         self.ground_down_m = (
             ground_down_m if ground_down_m is not None else (0.0 if airborne else position_ned_m[2])
@@ -190,6 +224,18 @@ class VehicleSim:
         k = max_xy / txy if txy > max_xy else 1.0
         return [t_cmd[0] * k, t_cmd[1] * k, -t_up]
 
+    def _limit_thrust_magnitude(self, t_cmd: list[float]) -> list[float]:
+        """What the rotors can give: upward, at least min_thrust_fraction of the weight
+        and at most max_thrust_n in magnitude (tilt is the autopilot controller's job)."""
+        prm = self.params
+        weight_n = prm.mass_kg * prm.gravity_m_s2
+        t_up = max(-t_cmd[2], self.gains.min_thrust_fraction * weight_n)
+        t_up = min(t_up, prm.max_thrust_n)
+        txy = math.hypot(t_cmd[0], t_cmd[1])
+        max_xy = math.sqrt(max(prm.max_thrust_n**2 - t_up**2, 0.0))
+        k = max_xy / txy if txy > max_xy else 1.0
+        return [t_cmd[0] * k, t_cmd[1] * k, -t_up]
+
     def _update_yaw(self, target: Target, dt_s: float) -> None:
         g = self.gains
         if math.isfinite(target.yaw_rad):
@@ -218,12 +264,22 @@ class VehicleSim:
         """
         prm = self.params
         self._update_wind(dt_s)
+        ctl = self.controller
         if target is None or motor_authority <= 0.0:
             t_cmd = [0.0, 0.0, 0.0]
             self.integral_m_s2 = [0.0, 0.0, 0.0]
+            if ctl is not None:
+                ctl.reset()
         else:
             self._update_yaw(target, dt_s)
-            t_cmd = self._thrust_command(target, dt_s)
+            if ctl is None:
+                t_cmd = self._thrust_command(target, dt_s)
+            else:
+                if self.landed:
+                    ctl.reset()  # on the ground the autopilot keeps its controllers relaxed
+                v = self.velocity_ned_m_s
+                f = ctl.update(dt_s, target, self.estimated_position_ned_m(), (v[0], v[1], v[2]))
+                t_cmd = self._limit_thrust_magnitude([prm.mass_kg * c for c in f])
             if motor_authority < 1.0:
                 mag = math.sqrt(sum(c * c for c in t_cmd))
                 cap = motor_authority * prm.max_thrust_n
@@ -237,10 +293,15 @@ class VehicleSim:
         v = self.velocity_ned_m_s
         p = self.position_ned_m
         m = prm.mass_kg
+        rx, ry, rz = v[0] - wind[0], v[1] - wind[1], v[2] - wind[2]
+        kd = prm.drag_kg_s
+        kq = prm.drag_quadratic_kg_m
+        if kq > 0.0:
+            kd = kd + kq * math.sqrt(rx * rx + ry * ry + rz * rz)
         acc = [
-            (th[0] - prm.drag_kg_s * (v[0] - wind[0])) / m,
-            (th[1] - prm.drag_kg_s * (v[1] - wind[1])) / m,
-            prm.gravity_m_s2 + (th[2] - prm.drag_kg_s * (v[2] - wind[2])) / m,
+            (th[0] - kd * rx) / m,
+            (th[1] - kd * ry) / m,
+            prm.gravity_m_s2 + (th[2] - kd * rz) / m,
         ]
         weight_n = m * prm.gravity_m_s2
         on_ground = p[2] >= self.ground_down_m - 1e-6

@@ -39,7 +39,7 @@ def ap() -> Iterator[ArduPilotMock]:
     mock.stop()
 
 
-def _guided_takeoff(client, mock: ArduPilotMock, alt_m: float = 5.0) -> None:  # type: ignore[no-untyped-def]
+def _guided_takeoff(client, mock: ArduPilotMock, alt_m: float = 5.0, wait: bool = True) -> None:  # type: ignore[no-untyped-def]
     client.pump(2.1)  # EKF ready (default ready_delay_s = 2 s)
     client.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, GUIDED)
     assert client.wait_ack(M.MAV_CMD_DO_SET_MODE).result == M.MAV_RESULT_ACCEPTED
@@ -47,7 +47,13 @@ def _guided_takeoff(client, mock: ArduPilotMock, alt_m: float = 5.0) -> None:  #
     assert client.wait_ack(M.MAV_CMD_COMPONENT_ARM_DISARM).result == M.MAV_RESULT_ACCEPTED
     client.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt_m)
     assert client.wait_ack(M.MAV_CMD_NAV_TAKEOFF).result == M.MAV_RESULT_ACCEPTED
-    mock.wait_until(lambda t: abs(t.position_ned_m[2] + alt_m) < 0.05, timeout_s=10.0)
+    if not wait:
+        return
+    # reached and settled (the shaped climb approaches its target slowly, as ArduCopter's)
+    mock.wait_until(
+        lambda t: abs(t.position_ned_m[2] + alt_m) < 0.05 and abs(t.velocity_ned_m_s[2]) < 0.05,
+        timeout_s=15.0,
+    )
 
 
 def test_heartbeat_is_ardupilot_copter_in_stabilize(ap: ArduPilotMock, mav_client) -> None:  # type: ignore[no-untyped-def]
@@ -130,7 +136,9 @@ def test_guid_timeout_velocity_target_stops(ap: ArduPilotMock, mav_client) -> No
     x_stop = ap.truth().position_ned_m[0]
     client.pump(2.5)  # < GUID_TIMEOUT (3 s): keeps going at the last velocity
     assert ap.truth().velocity_ned_m_s[0] == pytest.approx(2.0, abs=0.15)
-    client.pump(3.0)
+    # after the timeout the velocity target is zeroed and shaped down (shape_vel_accel_xy:
+    # jerk-limited, then an exponential tail of time constant WPNAV_ACCEL / PSC_JERK_XY)
+    client.pump(4.5)
     tr = ap.truth()
     assert abs(tr.velocity_ned_m_s[0]) < 0.1  # stopped
     travelled = tr.position_ned_m[0] - x_stop
@@ -150,10 +158,11 @@ def test_guid_timeout_param_changes_the_timeout(ap: ArduPilotMock, mav_client) -
         client.setpoint(vel=(2.0, 0.0, 0.0), type_mask=VEL_ONLY)
         client.pump(0.05)
     x_stop = ap.truth().position_ned_m[0]
-    client.pump(4.0)
+    client.pump(4.5)  # 1 s timeout, then the shaped stop (see the test above)
     tr = ap.truth()
     assert abs(tr.velocity_ned_m_s[0]) < 0.1
-    assert 1.5 < tr.position_ned_m[0] - x_stop < 3.0  # ~1 s at 2 m/s, not 3 s
+    # ~1 s at 2 m/s plus the shaped stop (~1.5 m), not 3 s (~7.5 m)
+    assert 2.0 < tr.position_ned_m[0] - x_stop < 4.5
 
 
 def test_unusable_mask_stops_and_holds_without_ack(ap: ArduPilotMock, mav_client) -> None:  # type: ignore[no-untyped-def]
@@ -251,7 +260,7 @@ def test_gcs_failsafe_when_enabled(ap: ArduPilotMock, mav_client) -> None:  # ty
     client.heartbeat()
     client.conn.mav.param_set_send(1, 1, b"FS_GCS_ENABLE", 1.0, M.MAV_PARAM_TYPE_INT8)
     client.wait_msg("PARAM_VALUE", lambda m: m.param_id == "FS_GCS_ENABLE")
-    _guided_takeoff(client, ap, 5.0)  # no further heartbeats from the client
+    _guided_takeoff(client, ap, 5.0, wait=False)  # no further heartbeats from the client
     client.wait_text("GCS Failsafe", 5.0)
     assert ap.truth().mode == "RTL"
 
