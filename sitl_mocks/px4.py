@@ -19,7 +19,8 @@ from typing import Any, ClassVar
 from pymavlink.dialects.v20 import common
 
 from sitl_mocks.base import MockAutopilot, ParamSpec, iparam
-from sitl_mocks.physics import NAN, Target, hold_target
+from sitl_mocks.physics import NAN, Target, VehicleSim, hold_target
+from sitl_mocks.posctl_px4 import PX4_INT_PARAMS, PX4_PARAM_DEFAULTS, Px4PosControl
 
 __all__ = ["PX4_MODES", "Px4Mock"]
 
@@ -95,7 +96,20 @@ class Px4Mock(MockAutopilot):
         ParamSpec("MIS_TAKEOFF_ALT", 2.5),
         ParamSpec("COM_DISARM_PRFLT", DISARM_PREFLIGHT_S),
         ParamSpec("MPC_LAND_SPEED", LAND_SPEED_M_S),
+        # position controller (sitl_mocks.posctl_px4), real names and defaults
+        *(
+            ParamSpec(name, value, is_int=name in PX4_INT_PARAMS)
+            for name, value in PX4_PARAM_DEFAULTS.items()
+        ),
     )
+
+    def _make_vehicle(self) -> VehicleSim:
+        sim = super()._make_vehicle()
+        vp = self.vehicle_params
+        hover = vp.mass_kg * vp.gravity_m_s2 / vp.max_thrust_n
+        # PositionControl + attitude response, reading the served parameters every step
+        sim.controller = Px4PosControl(self._params, hover_thrust=hover)
+        return sim
 
     # ------------------------------------------------------------------ state
     def _on_boot(self) -> None:
