@@ -28,7 +28,15 @@ from typing import Any
 from sitl_mocks.conformance import EXPERIMENTS, Experiment, load_experiments, recording_path
 from sitl_mocks.options import MockOptions
 
-__all__ = ["Comparison", "Figures", "compare", "compare_all", "figures", "replay"]
+__all__ = [
+    "Comparison",
+    "Figures",
+    "command_direction",
+    "compare",
+    "compare_all",
+    "figures",
+    "replay",
+]
 
 _VEHICLES = Path(__file__).resolve().parent / "vehicles"
 #: the simulated airframe of each recording (SITL's quad, PX4's SIH quadx)
@@ -52,6 +60,10 @@ class Figures:
     peak_accel_m_s2: float
     peak_tilt_deg: float
     peak_speed_m_s: float
+    #: RMS of |p - commanded p| (zero-order hold) over the move / move + hold; None for the
+    #: velocity experiment
+    rms_cmd_move_m: float | None
+    rms_cmd_all_m: float | None
 
 
 @dataclass(frozen=True, slots=True)
@@ -61,6 +73,7 @@ class Comparison:
     autopilot: str
     experiment: str
     rms_diff_m: float  # RMS of |p_mock - p_real| over 0 <= t <= T + 4
+    rms_along_m: float  # the same for the component along the command direction only
     max_diff_m: float
     real: Figures
     mock: Figures
@@ -116,7 +129,18 @@ def figures(
         u = (d[0] / n, d[1] / n, d[2] / n)
     win = [i for i, t in enumerate(ts) if 0.0 <= t <= t_end]
     disp = [sum((pos[i][k] - p_start[k]) * u[k] for k in range(3)) for i in win]
-    delay = next((ts[i] for i, dd in zip(win, disp, strict=True) if dd > 0.05), None)
+    # straight-line drift fitted over -0.5 <= t <= 0 (where the trace has samples there)
+    pre = [(ts[i], sum((pos[i][k] - p_start[k]) * u[k] for k in range(3))) for i in range(len(ts))
+           if -0.5 <= ts[i] <= 0.0]  # fmt: skip
+    slope = 0.0
+    if len(pre) >= 3:
+        mt = sum(t for t, _ in pre) / len(pre)
+        md = sum(d for _, d in pre) / len(pre)
+        den = sum((t - mt) ** 2 for t, _ in pre)
+        slope = sum((t - mt) * (d - md) for t, d in pre) / den if den > 0.0 else 0.0
+    delay = next(
+        (ts[i] for i, dd in zip(win, disp, strict=True) if abs(dd - slope * ts[i]) > 0.05), None
+    )
     if final is None:
         # stopping distance after the zero-velocity command at t = T
         p_t = _interp_list(ts, pos, exp.move_s)
@@ -130,7 +154,32 @@ def figures(
     peak_acc = max(math.hypot(a, b) for a, b in zip(ax, ay, strict=True))
     peak_speed = max(math.hypot(a, b) for a, b in zip(vx, vy, strict=True))
     peak_tilt = max((x for t, x in tilt if 0.0 <= t <= t_end), default=0.0)
-    return Figures(delay, overshoot, peak_acc, peak_tilt, peak_speed)
+    rms_move = rms_all = None
+    if final is not None:
+        e_move, e_all = [], []
+        for t in [k * dt for k in range(round(t_end / dt) + 1)]:
+            c = exp.commanded_position_at(t)
+            if c is None:
+                continue
+            e = math.dist(_interp_list(ts, pos, t), c)
+            e_all.append(e * e)
+            if t <= exp.move_s:
+                e_move.append(e * e)
+        rms_move = math.sqrt(sum(e_move) / len(e_move))
+        rms_all = math.sqrt(sum(e_all) / len(e_all))
+    return Figures(delay, overshoot, peak_acc, peak_tilt, peak_speed, rms_move, rms_all)
+
+
+def command_direction(exp: Experiment) -> tuple[float, float, float]:
+    """Unit direction u of the command (from the start point to the final target; east
+    for the velocity experiment)."""
+    if exp.name == "velocity":
+        return (0.0, 1.0, 0.0)
+    final = exp.setpoints[-1].position_ned_m
+    p0 = exp.position_at(0.0)
+    d = [final[i] - p0[i] for i in range(3)]
+    n = math.sqrt(sum(c * c for c in d))
+    return (d[0] / n, d[1] / n, d[2] / n)
 
 
 def _interp_list(
@@ -254,17 +303,20 @@ def replay(
 def compare(autopilot: str, exp: Experiment, **kw: Any) -> Comparison:
     ts, pos, vel, tilt = replay(autopilot, exp, **kw)
     t_end = exp.move_s + 4.0
-    diffs = []
+    u = command_direction(exp)
+    diffs, along = [], []
     for t, p in zip(exp.t_s, exp.position_ned_m, strict=True):
         if 0.0 <= t <= t_end:
             q = _interp_list(ts, pos, t)
             diffs.append(math.dist(p, q))
+            along.append(sum((q[i] - p[i]) * u[i] for i in range(3)))
     rms = math.sqrt(sum(d * d for d in diffs) / len(diffs))
+    rms_along = math.sqrt(sum(d * d for d in along) / len(along))
     real = figures(
         exp, list(exp.t_s), list(exp.position_ned_m), list(exp.velocity_ned_m_s), list(exp.tilt_deg)
     )
     mock = figures(exp, ts, pos, vel, tilt)
-    return Comparison(autopilot, exp.name, rms, max(diffs), real, mock)
+    return Comparison(autopilot, exp.name, rms, rms_along, max(diffs), real, mock)
 
 
 def compare_all(autopilot: str, root: str | Path | None = None, **kw: Any) -> list[Comparison]:
@@ -293,15 +345,17 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps([asdict(c) for c in out], indent=1))
         return 0
     print(
-        "| autopilot | experiment | RMS diff (m) | max diff (m) | delay real / mock (s) "
+        "| autopilot | experiment | RMS diff 3-D / along (m) | max diff (m) "
+        "| RMS err vs cmd, move+hold, real / mock (m) | delay real / mock (s) "
         "| overshoot real / mock (m) | peak accel real / mock (m/s^2) "
         "| peak tilt real / mock (deg) | peak speed real / mock (m/s) |"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for c in out:
         r, m = c.real, c.mock
         print(
-            f"| {c.autopilot} | {c.experiment} | {c.rms_diff_m:.2f} | {c.max_diff_m:.2f} | "
+            f"| {c.autopilot} | {c.experiment} | {c.rms_diff_m:.2f} / {c.rms_along_m:.2f} | "
+            f"{c.max_diff_m:.2f} | {_fmt(r.rms_cmd_all_m)} / {_fmt(m.rms_cmd_all_m)} | "
             f"{_fmt(r.delay_s)} / {_fmt(m.delay_s)} | {r.overshoot_m:.2f} / {m.overshoot_m:.2f} | "
             f"{r.peak_accel_m_s2:.2f} / {m.peak_accel_m_s2:.2f} | "
             f"{r.peak_tilt_deg:.1f} / {m.peak_tilt_deg:.1f} | "

@@ -1,0 +1,136 @@
+"""The mocks answer like the real autopilots: replay the conformance recordings.
+
+Each recorded setpoint stream of ``../shared/data/conformance/*.tlog`` (real ArduCopter
+SITL in GUIDED, real PX4 SIH in OFFBOARD) is sent over loopback MAVLink to a manual-clock
+mock flying the recording's airframe (``sitl_mocks/vehicles/*.toml``), starting from the
+recorded state; the mock's position is compared with the real one over move + hold
+(``sitl_mocks.calibrate``). Frames: local NED, metres.
+
+PX4 SIH's estimate wanders by about +-0.5 m in hover (its reported velocity is biased by
+0.2-0.7 m/s while the position barely moves); no deterministic mock can follow that, so
+for PX4 the bound that matters is on the component along the command direction, and the
+3-D bound is looser (see sitl_mocks/README.md, "Calibration").
+"""
+
+from __future__ import annotations
+
+import math
+from functools import cache
+
+import pytest
+
+from sitl_mocks.calibrate import Comparison, compare, replay
+from sitl_mocks.conformance import EXPERIMENTS, Experiment, load_experiments, recording_path
+
+ROOT = recording_path("px4").parent
+
+
+def _experiments(autopilot: str) -> dict[str, Experiment]:
+    path = recording_path(autopilot)
+    if not path.exists():
+        pytest.skip(f"conformance recording not found: {path} (shared/ is not beside the clone)")
+    return _load(str(path))
+
+
+@cache
+def _load(path: str) -> dict[str, Experiment]:
+    return load_experiments(path)
+
+
+@cache
+def _compare(autopilot: str, name: str) -> Comparison:
+    return compare(autopilot, _experiments(autopilot)[name])
+
+
+# RMS of |p_mock - p_real| over move + hold [m]: (3-D bound, along-command bound).
+# Measured (see README): ArduCopter 0.09-0.22 3-D; PX4 0.08-0.24 along-track, 0.25-0.49 3-D
+# (the rest is the estimator wander), velocity run 0.60 along (the wander after the stop).
+BOUNDS: dict[tuple[str, str], tuple[float, float]] = {
+    ("ardupilot", "step"): (0.3, 0.3),
+    ("ardupilot", "smooth"): (0.2, 0.2),
+    ("ardupilot", "aggressive"): (0.3, 0.3),
+    ("ardupilot", "velocity"): (0.2, 0.2),
+    ("ardupilot", "diagonal"): (0.2, 0.2),
+    ("px4", "step"): (0.6, 0.3),
+    ("px4", "smooth"): (0.5, 0.35),
+    ("px4", "aggressive"): (0.4, 0.3),
+    ("px4", "velocity"): (1.5, 0.75),
+    ("px4", "diagonal"): (0.5, 0.3),
+}
+
+
+@pytest.mark.parametrize(("autopilot", "name"), sorted(BOUNDS))
+def test_mock_position_follows_the_recording(autopilot: str, name: str) -> None:
+    c = _compare(autopilot, name)
+    bound_3d, bound_along = BOUNDS[(autopilot, name)]
+    assert c.rms_diff_m <= bound_3d, c
+    assert c.rms_along_m <= bound_along, c
+
+
+def test_every_experiment_is_bounded() -> None:
+    assert {n for _, n in BOUNDS} == set(EXPERIMENTS)
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_headline_figures_match(autopilot: str) -> None:
+    """Delay to first motion, peak tilt and peak acceleration of the step and the
+    aggressive quintic close to the real ones."""
+    for name in ("step", "aggressive"):
+        c = _compare(autopilot, name)
+        r, m = c.real, c.mock
+        assert r.delay_s is not None and m.delay_s is not None
+        assert abs(m.delay_s - r.delay_s) <= 0.1, c
+        assert abs(m.peak_tilt_deg - r.peak_tilt_deg) <= 5.0, c
+        assert abs(m.peak_accel_m_s2 - r.peak_accel_m_s2) <= 0.25 * r.peak_accel_m_s2, c
+
+
+def test_arducopter_mock_is_as_hard_as_the_real_one_on_the_aggressive_quintic() -> None:
+    """Commanded 9.2 m/s^2: real ArduCopter reaches 4.6 m/s^2 at 30 deg (ANGLE_MAX),
+    overshoots 3.58 m and misses the command by 3.38 m RMS over the move."""
+    c = _compare("ardupilot", "aggressive")
+    assert c.real.overshoot_m == pytest.approx(3.58, abs=0.05)  # the recording, as published
+    assert c.real.rms_cmd_move_m == pytest.approx(3.38, abs=0.05)
+    m = c.mock
+    assert 0.85 * 3.58 <= m.overshoot_m <= 1.15 * 3.58
+    assert m.rms_cmd_move_m is not None
+    assert 0.85 * 3.38 <= m.rms_cmd_move_m <= 1.15 * 3.38
+    assert m.peak_tilt_deg <= 30.5  # ANGLE_MAX 3000 cdeg
+    assert m.peak_accel_m_s2 < 5.5  # far below the commanded 9.24 m/s^2
+
+
+def test_px4_mock_is_as_hard_as_the_real_one_on_the_aggressive_quintic() -> None:
+    """Real PX4 SIH: saturates at MPC_TILTMAX_AIR (46 deg), RMS 1.73 m over the move."""
+    c = _compare("px4", "aggressive")
+    m = c.mock
+    assert m.rms_cmd_move_m is not None and c.real.rms_cmd_move_m is not None
+    assert m.rms_cmd_move_m >= 0.85 * c.real.rms_cmd_move_m
+    assert 43.0 <= m.peak_tilt_deg <= 46.0  # at the 45 deg limit, not beyond the overshoot
+    assert m.peak_accel_m_s2 < 8.0
+
+
+@pytest.mark.parametrize(
+    ("autopilot", "param", "value", "max_tilt_deg"),
+    [("ardupilot", "ANGLE_MAX", 1500.0, 15.5), ("px4", "MPC_TILTMAX_AIR", 25.0, 25.5)],
+)
+def test_tilt_limit_is_read_from_the_parameter_set_over_mavlink(
+    autopilot: str, param: str, value: float, max_tilt_deg: float
+) -> None:
+    exp = _experiments(autopilot)["aggressive"]
+    _, _, _, tilt = replay(autopilot, exp, params={param: value})
+    peak = max(x for t, x in tilt if 0.0 <= t <= exp.move_s + 4.0)
+    assert max_tilt_deg - 3.0 <= peak <= max_tilt_deg
+    # and the default really tilts further (the parameter made the difference)
+    assert _compare(autopilot, "aggressive").mock.peak_tilt_deg > max_tilt_deg + 3.0
+
+
+def test_recordings_are_where_the_readme_says() -> None:
+    if not ROOT.exists():
+        pytest.skip(f"{ROOT} absent")
+    assert (ROOT / "README.md").exists()
+    exps = _experiments("ardupilot")
+    assert [e.setpoints[0].type_mask for e in exps.values()] == [3576, 3072, 3072, 3527, 3072]
+    step = exps["step"]
+    assert step.setpoints[0].position_ned_m[0] - step.previous_setpoint.position_ned_m[0] == (
+        pytest.approx(10.0, abs=1e-3)
+    )
+    assert math.isclose(step.move_s, 6.0)
