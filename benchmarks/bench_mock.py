@@ -6,6 +6,9 @@
    client's cost is not counted.
 2. Maximum speedup: sim seconds per wall second with nothing slowing the loop
    (threaded mock at ``speedup=1000``, same telemetry and client).
+3. The same two while flying (``start_airborne``: hovering at 5 m, so the autopilot's
+   position controller runs every physics step), and the CPU of one physics step of an
+   airborne mock (its position controller + dynamics), timed on the caller's thread.
 
     PYTHONPATH=. python benchmarks/bench_mock.py [--seconds 10] [--json]
 """
@@ -39,8 +42,13 @@ def _client_for(mock: MockAutopilot) -> Any:
     return mavutil.mavlink_connection(url, source_system=245, source_component=191)
 
 
-def run(mock_cls: type[MockAutopilot], speedup: float, seconds: float) -> dict[str, float]:
-    mock = mock_cls(options=MockOptions(speedup=speedup)).start()
+def run(
+    mock_cls: type[MockAutopilot], speedup: float, seconds: float, airborne: bool = False
+) -> dict[str, float]:
+    opts = MockOptions(
+        speedup=speedup, start_airborne=airborne, start_position_ned_m=(0.0, 0.0, -5.0)
+    )
+    mock = mock_cls(options=opts).start()
     client = _client_for(mock)
     try:
         assert mock._thread is not None
@@ -78,6 +86,20 @@ def run(mock_cls: type[MockAutopilot], speedup: float, seconds: float) -> dict[s
     }
 
 
+def physics_step_us(mock_cls: type[MockAutopilot], steps: int = 20000) -> float:
+    """Median-of-5 CPU time [us] of one physics step of an airborne mock (no socket)."""
+    opts = MockOptions(start_airborne=True, start_position_ned_m=(0.0, 0.0, -5.0))
+    mock = mock_cls(options=opts)
+    target = mock._control_target()
+    runs = []
+    for _ in range(5):
+        t0 = time.thread_time()
+        for _ in range(steps):
+            mock.sim.step(mock.PHYSICS_DT_S, target, 1.0)
+        runs.append((time.thread_time() - t0) / steps * 1e6)
+    return sorted(runs)[2]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seconds", type=float, default=10.0)
@@ -88,9 +110,19 @@ def main() -> None:
         "px4_max_speedup": run(Px4Mock, 1000.0, args.seconds / 2),
         "ardupilot_realtime": run(ArduPilotMock, 1.0, args.seconds / 2),
         "ardupilot_max_speedup": run(ArduPilotMock, 1000.0, args.seconds / 2),
+        "px4_airborne_realtime": run(Px4Mock, 1.0, args.seconds / 2, airborne=True),
+        "px4_airborne_max_speedup": run(Px4Mock, 1000.0, args.seconds / 2, airborne=True),
+        "ardupilot_airborne_realtime": run(ArduPilotMock, 1.0, args.seconds / 2, airborne=True),
+        "ardupilot_airborne_max_speedup": run(
+            ArduPilotMock, 1000.0, args.seconds / 2, airborne=True
+        ),
+    }
+    steps = {
+        "px4_physics_step_us": physics_step_us(Px4Mock),
+        "ardupilot_physics_step_us": physics_step_us(ArduPilotMock),
     }
     if args.json:
-        print(json.dumps(results, indent=2))
+        print(json.dumps({**results, **steps}, indent=2))
         return
     for name, r in results.items():
         print(
@@ -99,6 +131,8 @@ def main() -> None:
             f"({r['cpu_ms_per_sim_s']:.1f} ms CPU per sim s, "
             f"{r['messages_sent_per_sim_s']:.0f} msgs/sim s)"
         )
+    for name, us in steps.items():
+        print(f"{name:30s} {us:6.1f} us CPU (200 steps per sim s)")
 
 
 if __name__ == "__main__":

@@ -126,6 +126,10 @@ class VehicleSim:
         self.params = params
         self.gains = gains or gains_for(params)
         self.controller: AccelController | None = None
+        #: the autopilot controller runs at this period (its output held in between) [s]
+        self.controller_period_s = 0.01
+        self._ctl_elapsed_s = 0.0
+        self._ctl_out: tuple[float, float, float] | None = None
         self.rng = rng
         self.ground_down_m = (
             ground_down_m if ground_down_m is not None else (0.0 if airborne else position_ned_m[2])
@@ -270,6 +274,7 @@ class VehicleSim:
             self.integral_m_s2 = [0.0, 0.0, 0.0]
             if ctl is not None:
                 ctl.reset()
+                self._ctl_out = None
         else:
             self._update_yaw(target, dt_s)
             if ctl is None:
@@ -277,8 +282,19 @@ class VehicleSim:
             else:
                 if self.landed:
                     ctl.reset()  # on the ground the autopilot keeps its controllers relaxed
-                v = self.velocity_ned_m_s
-                f = ctl.update(dt_s, target, self.estimated_position_ned_m(), (v[0], v[1], v[2]))
+                    self._ctl_out = None
+                self._ctl_elapsed_s += dt_s
+                f = self._ctl_out
+                if f is None or self._ctl_elapsed_s >= self.controller_period_s - 1e-9:
+                    v = self.velocity_ned_m_s
+                    f = ctl.update(
+                        self._ctl_elapsed_s,
+                        target,
+                        self.estimated_position_ned_m(),
+                        (v[0], v[1], v[2]),
+                    )
+                    self._ctl_out = f
+                    self._ctl_elapsed_s = 0.0
                 t_cmd = self._limit_thrust_magnitude([prm.mass_kg * c for c in f])
             if motor_authority < 1.0:
                 mag = math.sqrt(sum(c * c for c in t_cmd))
