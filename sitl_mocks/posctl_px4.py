@@ -21,11 +21,11 @@ limit):
   true hover thrust of the simulated airframe), at least MPC_THR_MIN, at most MPC_THR_MAX.
 
 Below the position controller (attitude loop, estimator) the mock does not port PX4 but
-models what the recordings show: the thrust direction follows the attitude setpoint
-first-order with time constant 1 / MC_ROLL_P (MC_PITCH_P), its rate limited to
-MC_ROLLRATE_MAX, and the whole response is late by :data:`RESPONSE_DELAY_S` (estimator
-and sensor pipeline of SIH; identified from the conformance recordings, see
-``sitl_mocks/README.md``).
+models what the recordings show: the attitude controller's rate setpoint is MC_ROLL_P
+(MC_PITCH_P) times the thrust-direction error, limited to MC_ROLLRATE_MAX; the rate loop
+follows it first-order with :data:`RATE_LOOP_TAU_S`, and the whole response can be made
+late by :data:`RESPONSE_DELAY_S` (estimator and sensor pipeline). Both constants are
+identified from the conformance recordings (see ``sitl_mocks/README.md``).
 
 Frames: local NED [m, m/s, m/s^2]. The output is the specific thrust (thrust / mass) in
 NED [m/s^2], gravity included.
@@ -79,6 +79,10 @@ PX4_INT_PARAMS = frozenset({"MPC_ACC_DECOUPLE"})
 G = 9.80665  # CONSTANTS_ONE_G
 #: pure delay of the vehicle's answer to the position controller [s] (see module doc)
 RESPONSE_DELAY_S = 0.0
+#: time constant of the rate loop's answer to the rate setpoint [s] (see module doc):
+#: identified from the recordings (peak tilt 47.1 / 46.5 deg on the step / aggressive
+#: quintic against the real 48.1 / 46.4; 0 gives 44.2 / 44.8)
+RATE_LOOP_TAU_S = 0.09
 
 
 def constrain_xy(
@@ -131,6 +135,7 @@ class Px4PosControl:
         self._vel_prev: tuple[float, float, float] | None = None
         # attitude: the achieved thrust direction (unit, NED; level: (0, 0, -1))
         self.body = [0.0, 0.0, -1.0]
+        self.body_rate = [0.0, 0.0, 0.0]
         self._queue: collections.deque[tuple[float, float, float, float]] = collections.deque()
         self.last_thr_sp = (0.0, 0.0, -0.5)
 
@@ -253,13 +258,17 @@ class Px4PosControl:
         rate_max = math.radians(max(min(prm["MC_ROLLRATE_MAX"], prm["MC_PITCHRATE_MAX"]), 1.0))
         b = self.body
         err = [want[i] - b[i] for i in range(3)]
-        step = k_att * dt
-        e = math.sqrt(sum(c * c for c in err))
-        if e * k_att > rate_max:  # small-angle: |d body / dt| ~ angular rate
-            step = rate_max * dt / e
-        step = min(step, 1.0)
+        # rate setpoint P * error (small angles: |d body / dt| ~ angular rate), rate-limited
+        w_cmd = [k_att * e for e in err]
+        wn = math.sqrt(sum(c * c for c in w_cmd))
+        if wn > rate_max:
+            w_cmd = [c * rate_max / wn for c in w_cmd]
+        # the rate loop follows first-order (RATE_LOOP_TAU_S)
+        a = 1.0 if RATE_LOOP_TAU_S <= 0.0 else min(1.0, dt / RATE_LOOP_TAU_S)
+        w = self.body_rate
         for i in range(3):
-            b[i] += err[i] * step
+            w[i] += (w_cmd[i] - w[i]) * a
+            b[i] += w[i] * dt
         nb = math.sqrt(sum(c * c for c in b))
         for i in range(3):
             b[i] /= nb

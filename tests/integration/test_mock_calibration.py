@@ -104,13 +104,16 @@ def test_px4_mock_is_as_hard_as_the_real_one_on_the_aggressive_quintic() -> None
     m = c.mock
     assert m.rms_cmd_move_m is not None and c.real.rms_cmd_move_m is not None
     assert m.rms_cmd_move_m >= 0.85 * c.real.rms_cmd_move_m
-    assert 43.0 <= m.peak_tilt_deg <= 46.0  # at the 45 deg limit, not beyond the overshoot
+    # at the 45 deg limit, plus the attitude overshoot the real one shows (46.4 deg)
+    assert 44.0 <= m.peak_tilt_deg <= 48.0
     assert m.peak_accel_m_s2 < 8.0
 
 
 @pytest.mark.parametrize(
     ("autopilot", "param", "value", "max_tilt_deg"),
-    [("ardupilot", "ANGLE_MAX", 1500.0, 15.5), ("px4", "MPC_TILTMAX_AIR", 25.0, 25.5)],
+    # PX4's attitude loop overshoots its tilt limit a little, as the real one does (46-48
+    # deg at MPC_TILTMAX_AIR 45)
+    [("ardupilot", "ANGLE_MAX", 1500.0, 15.5), ("px4", "MPC_TILTMAX_AIR", 25.0, 28.0)],
 )
 def test_tilt_limit_is_read_from_the_parameter_set_over_mavlink(
     autopilot: str, param: str, value: float, max_tilt_deg: float
@@ -118,7 +121,7 @@ def test_tilt_limit_is_read_from_the_parameter_set_over_mavlink(
     exp = _experiments(autopilot)["aggressive"]
     _, _, _, tilt = replay(autopilot, exp, params={param: value})
     peak = max(x for t, x in tilt if 0.0 <= t <= exp.move_s + 4.0)
-    assert max_tilt_deg - 3.0 <= peak <= max_tilt_deg
+    assert max_tilt_deg - 4.0 <= peak <= max_tilt_deg
     # and the default really tilts further (the parameter made the difference)
     assert _compare(autopilot, "aggressive").mock.peak_tilt_deg > max_tilt_deg + 3.0
 
