@@ -43,7 +43,7 @@ def _compare(autopilot: str, name: str) -> Comparison:
 
 
 # RMS of |p_mock - p_real| over move + hold [m]: (3-D bound, along-command bound).
-# Measured (see README): ArduCopter 0.09-0.22 3-D; PX4 0.08-0.24 along-track, 0.25-0.49 3-D
+# Measured (see README): ArduCopter 0.09-0.22 3-D; PX4 0.08-0.24 along-track, 0.25-0.50 3-D
 # (the rest is the estimator wander), velocity run 0.60 along (the wander after the stop).
 BOUNDS: dict[tuple[str, str], tuple[float, float]] = {
     ("ardupilot", "step"): (0.3, 0.3),
