@@ -76,6 +76,12 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--jitter", type=float, default=0.0, help="extra uniform delay [s]")
         p.add_argument("--wind", type=_vec3, default=(0.0, 0.0, 0.0), help="wind N,E,D [m/s]")
         p.add_argument("--gust", type=float, default=0.0, help="gust std deviation [m/s]")
+        p.add_argument(
+            "--wander",
+            type=float,
+            default=0.0,
+            help="estimator velocity-bias std [m/s] (PX4 SIH-like hover wander; 0 = off)",
+        )
         p.add_argument("--refuse-mode", action="store_true", help="deny every mode change")
         p.add_argument("--refuse-arm", action="store_true", help="deny arming")
         p.add_argument("--record", default=None, help="write all traffic to FILE.tlog")
@@ -143,6 +149,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             latency_s=args.latency,
             jitter_s=args.jitter,
             gust_m_s=args.gust,
+            wander_m_s=args.wander,
             refuse_mode=args.refuse_mode,
             refuse_arm=args.refuse_arm,
             schedule=tuple(args.fault),

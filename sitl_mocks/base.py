@@ -167,6 +167,9 @@ class MockAutopilot:
         )
         sim.wind_base_ned_m_s = o.wind_ned_m_s
         sim.gust_sigma_m_s = self.faults.gust_m_s
+        if self.faults.wander_m_s > 0.0:
+            sim.velocity_bias_sigma_m_s = self.faults.wander_m_s
+            sim.wander_rng = random.Random(f"{self.options.seed}-wander")
         return sim
 
     def _boot(self) -> None:
@@ -799,14 +802,14 @@ class MockAutopilot:
 
     def _msg_local_position_ned(self) -> Any:
         p = self.sim.estimated_position_ned_m()
-        v = self.sim.velocity_ned_m_s
+        v = self.sim.estimated_velocity_ned_m_s()
         return self.m.MAVLink_local_position_ned_message(
             self.boot_time_ms(), p[0], p[1], p[2], v[0], v[1], v[2]
         )
 
     def _msg_global_position_int(self) -> Any:
         p = self.sim.estimated_position_ned_m()
-        v = self.sim.velocity_ned_m_s
+        v = self.sim.estimated_velocity_ned_m_s()
         lat, lon, alt = self.geodetic(p)
         rel_alt_m = self.home_ned_m()[2] - p[2]
         hdg = round(math.degrees(self.sim.yaw_rad) % 360.0 * 100) % 36000
@@ -877,7 +880,7 @@ class MockAutopilot:
         m = self.m
         s = self.sim
         p = s.estimated_position_ned_m()
-        vb = s.ned_to_body(s.velocity_ned_m_s)
+        vb = s.ned_to_body(s.estimated_velocity_ned_m_s())
         nan21 = [NAN] + [0.0] * 20
         return m.MAVLink_odometry_message(
             self.boot_time_us(),

@@ -207,6 +207,10 @@ class Faults:
     latency_s / jitter_s: one-way delay added in both directions; jitter is uniform in
     [0, jitter_s] per message (order is kept, like a serial link).
     gust_m_s: standard deviation of random wind gusts (first-order, 2 s correlation) [m/s].
+    wander_m_s: standard deviation of a bias on the estimator's velocity (first-order, 5 s
+    correlation) [m/s], like PX4 SIH's hover wander: the autopilot reports and controls on
+    the biased velocity, so in hover it sits ~bias / position gain off its setpoint while
+    reporting 0.2-0.7 m/s. 0 (default): deterministic.
     refuse_mode / refuse_arm: mode changes / arming are DENIED with a STATUSTEXT.
     schedule: scheduled faults (position jump, pilot takeover, link cut/restore, reboot).
     """
@@ -216,6 +220,7 @@ class Faults:
     latency_s: float = 0.0
     jitter_s: float = 0.0
     gust_m_s: float = 0.0
+    wander_m_s: float = 0.0
     refuse_mode: bool = False
     refuse_arm: bool = False
     schedule: tuple[ScheduledFault, ...] = field(default_factory=tuple)
@@ -225,7 +230,7 @@ class Faults:
             value = getattr(self, name)
             if not (0.0 <= value <= 1.0):
                 raise MockConfigError(f"{name} must be a probability in [0, 1], got {value!r}")
-        for name in ("latency_s", "jitter_s", "gust_m_s"):
+        for name in ("latency_s", "jitter_s", "gust_m_s", "wander_m_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise MockConfigError(f"{name} must be finite and >= 0, got {value!r}")

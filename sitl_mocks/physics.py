@@ -154,11 +154,21 @@ class VehicleSim:
         self.gust_tau_s = 2.0
         self.gust_ned_m_s = [0.0, 0.0, 0.0]
         self.transient_gust_ned_m_s = (0.0, 0.0, 0.0)
+        # estimator wander: a seeded first-order bias on the estimated velocity (0: off)
+        self.velocity_bias_sigma_m_s = 0.0
+        self.velocity_bias_tau_s = 5.0
+        self.velocity_bias_ned_m_s = [0.0, 0.0, 0.0]
+        self.wander_rng: random.Random | None = None
 
     # --- estimator view (what the autopilot reports and controls on) ---
     def estimated_position_ned_m(self) -> tuple[float, float, float]:
         p, o = self.position_ned_m, self.estimate_offset_ned_m
         return (p[0] + o[0], p[1] + o[1], p[2] + o[2])
+
+    def estimated_velocity_ned_m_s(self) -> tuple[float, float, float]:
+        """Velocity as the autopilot's estimator reports it (true + wander bias) [m/s]."""
+        v, b = self.velocity_ned_m_s, self.velocity_bias_ned_m_s
+        return (v[0] + b[0], v[1] + b[1], v[2] + b[2])
 
     def wind_ned_m_s(self) -> tuple[float, float, float]:
         b, g, t = self.wind_base_ned_m_s, self.gust_ned_m_s, self.transient_gust_ned_m_s
@@ -261,6 +271,16 @@ class VehicleSim:
             scale = 0.3 if i == 2 else 1.0  # vertical gusts are weaker
             self.gust_ned_m_s[i] = a * self.gust_ned_m_s[i] + scale * s * self.rng.gauss(0.0, 1.0)
 
+    def _update_wander(self, dt_s: float) -> None:
+        if self.velocity_bias_sigma_m_s <= 0.0 or self.wander_rng is None:
+            return
+        a = math.exp(-dt_s / self.velocity_bias_tau_s)
+        s = self.velocity_bias_sigma_m_s * math.sqrt(1.0 - a * a)
+        b = self.velocity_bias_ned_m_s
+        for i in range(3):
+            scale = 0.3 if i == 2 else 1.0
+            b[i] = a * b[i] + scale * s * self.wander_rng.gauss(0.0, 1.0)
+
     def step(self, dt_s: float, target: Target | None, motor_authority: float) -> None:
         """Advance by ``dt_s`` [s]. ``target`` None or ``motor_authority`` 0: motors off.
 
@@ -268,6 +288,7 @@ class VehicleSim:
         """
         prm = self.params
         self._update_wind(dt_s)
+        self._update_wander(dt_s)
         ctl = self.controller
         if target is None or motor_authority <= 0.0:
             t_cmd = [0.0, 0.0, 0.0]
@@ -286,12 +307,11 @@ class VehicleSim:
                 self._ctl_elapsed_s += dt_s
                 f = self._ctl_out
                 if f is None or self._ctl_elapsed_s >= self.controller_period_s - 1e-9:
-                    v = self.velocity_ned_m_s
                     f = ctl.update(
                         self._ctl_elapsed_s,
                         target,
                         self.estimated_position_ned_m(),
-                        (v[0], v[1], v[2]),
+                        self.estimated_velocity_ned_m_s(),
                     )
                     self._ctl_out = f
                     self._ctl_elapsed_s = 0.0

@@ -61,6 +61,8 @@ def cli_args(
         "--gust",
         repr(f.gust_m_s),
     ]
+    if f.wander_m_s > 0.0:
+        args += ["--wander", repr(f.wander_m_s)]
     if f.refuse_mode:
         args.append("--refuse-mode")
     if f.refuse_arm:

@@ -263,3 +263,41 @@ def test_refuse_mode_and_refuse_arm(cls, mav_client) -> None:  # type: ignore[no
         assert any("injected fault" in t for t in client.texts())
     finally:
         mock.stop()
+
+
+def _hover_samples(mav_client, wander: float, seed: int) -> list[tuple[float, float]]:  # type: ignore[no-untyped-def]
+    """(horizontal offset from the hold point [m], reported horizontal speed [m/s]) of
+    LOCAL_POSITION_NED over 30 s of PX4-mock hover, after 5 s."""
+    opts = MockOptions(start_airborne=True, start_position_ned_m=(0.0, 0.0, -10.0), seed=seed)
+    mock = _px4(Faults(wander_m_s=wander), opts)
+    try:
+        client = mav_client(mock)
+        client.heartbeat()  # the udpin mock learns where to send
+        client.pump(5.0)
+        out = []
+        for _ in range(300):
+            for m in client.pump(0.1):
+                if m.get_type() == "LOCAL_POSITION_NED":
+                    out.append((math.hypot(m.x, m.y), math.hypot(m.vx, m.vy)))
+        return out
+    finally:
+        mock.stop()
+
+
+def test_hover_is_still_without_wander(mav_client) -> None:  # type: ignore[no-untyped-def]
+    samples = _hover_samples(mav_client, 0.0, 0)
+    assert len(samples) > 1000
+    assert max(o for o, _ in samples) < 0.01
+    assert max(s for _, s in samples) < 0.01
+
+
+def test_wander_is_like_px4_sih_hover_and_seeded(mav_client) -> None:  # type: ignore[no-untyped-def]
+    """PX4 SIH in hover: about +-0.5 m off the setpoint at a reported 0.2-0.7 m/s (its
+    estimate's velocity is biased; shared/data/conformance/README.md)."""
+    samples = _hover_samples(mav_client, 0.3, 3)
+    offsets = sorted(o for o, _ in samples)
+    speeds = sorted(s for _, s in samples)
+    assert 0.2 <= offsets[int(0.95 * len(offsets))] <= 1.0
+    assert 0.1 <= speeds[len(speeds) // 2] <= 0.6
+    assert _hover_samples(mav_client, 0.3, 3) == samples  # same seed, same wander
+    assert _hover_samples(mav_client, 0.3, 4) != samples

@@ -30,6 +30,19 @@ def test_unknown_mock_key_is_named(tmp_path: Path) -> None:
         load_vehicle(path)
 
 
+def test_simulator_airframes_load(tmp_path: Path) -> None:
+    sitl = load_vehicle("sitl_mocks/vehicles/arducopter_sitl_quad.toml")
+    assert (sitl.mass_kg, sitl.drag_kg_s, sitl.drag_quadratic_kg_m) == (3.0, 0.3, 0.129)
+    sih = load_vehicle("sitl_mocks/vehicles/px4_sih_quadx.toml")
+    assert (sih.mass_kg, sih.drag_kg_s, sih.max_thrust_n) == (1.0, 1.0, 20.0)
+    path = tmp_path / "v.toml"
+    path.write_text(
+        "[vehicle]\nmass_kg = 2.0\nmax_thrust_n = 50.0\n[mock]\ndrag_quadratic_kg_m = -1\n"
+    )
+    with pytest.raises(MockConfigError, match="drag_quadratic_kg_m must be finite and >= 0"):
+        load_vehicle(path)
+
+
 def test_bad_profile_values_are_named(tmp_path: Path) -> None:
     path = tmp_path / "v.toml"
     path.write_text("[vehicle]\nmass_kg = 10.0\nmax_thrust_n = 50.0\n")
@@ -46,6 +59,8 @@ def test_options_and_faults_validate() -> None:
         Faults(loss_up=1.5)
     with pytest.raises(MockConfigError, match="unknown fault kind"):
         ScheduledFault(1.0, "meteor")
+    with pytest.raises(MockConfigError, match=r"wander_m_s must be finite and >= 0, got -0\.1"):
+        Faults(wander_m_s=-0.1)
     assert Faults(schedule=(ScheduledFault(1.0, "reboot"),)).schedule[0].kind == "reboot"
 
 
@@ -69,7 +84,7 @@ def test_cli_args_round_trip_through_the_parser() -> None:
                        start_airborne=True, ready_delay_s=0.7, wind_ned_m_s=(1.0, -1.0, 0.0),
                        spool_up_s=0.1, early_mode_override_s=2.0)  # fmt: skip
     faults = Faults(loss_up=0.1, loss_down=0.2, latency_s=0.05, jitter_s=0.01, gust_m_s=1.5,
-                    refuse_arm=True,
+                    wander_m_s=0.3, refuse_arm=True,
                     schedule=(ScheduledFault(4.0, "position_jump", (3.0, 0.0, -1.0)),
                               ScheduledFault(6.0, "pilot_takeover", mode="LOITER")))  # fmt: skip
     ns = build_parser().parse_args(cli_args("ardupilot", "tcpin:127.0.0.1:0", opts, faults, 3))
@@ -79,5 +94,6 @@ def test_cli_args_round_trip_through_the_parser() -> None:
     assert ns.wind == (1.0, -1.0, 0.0) and ns.spool_up == 0.1 and ns.early_override == 2.0
     assert not ns.clock_on_connect
     assert (ns.loss_up, ns.loss_down, ns.latency, ns.jitter, ns.gust) == (0.1, 0.2, 0.05, 0.01, 1.5)
+    assert ns.wander == 0.3
     assert ns.refuse_arm and not ns.refuse_mode
     assert tuple(ns.fault) == faults.schedule
