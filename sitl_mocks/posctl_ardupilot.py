@@ -37,7 +37,16 @@ from collections.abc import Mapping
 
 from sitl_mocks.physics import Target
 
-__all__ = ["ARDUCOPTER_PARAM_DEFAULTS", "ArduCopterPosControl", "stopping_point"]
+__all__ = [
+    "ARDUCOPTER_PARAM_DEFAULTS",
+    "ArduCopterPosControl",
+    "inv_sqrt_controller",
+    "shape_pos_vel_accel_xy",
+    "shape_vel_accel_xy",
+    "sqrt_controller",
+    "stopping_point",
+    "update_pos_vel_accel_xy",
+]
 
 #: the parameters this controller reads, with ArduCopter's defaults (units as stored:
 #: cdeg, cm/s, cm/s^2; jerk in m/s^3) as dumped from ArduCopter SITL 4.7.0-dev
@@ -302,6 +311,36 @@ def stopping_point(
     return (out[0], out[1], out[2])
 
 
+def update_pos_vel_accel_xy(
+    pos: tuple[float, float],
+    vel: tuple[float, float],
+    accel: tuple[float, float],
+    dt: float,
+    limit: tuple[float, float],
+    pos_error: tuple[float, float],
+    vel_error: tuple[float, float],
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """``update_pos_vel_accel_xy`` (control.cpp): move (pos, vel) on by dt with accel,
+    except along a non-zero ``limit`` where that would grow the error; returns (pos, vel)."""
+    lx, ly = limit
+    limited = not (lx == 0.0 and ly == 0.0)
+    dpx = vel[0] * dt + accel[0] * 0.5 * dt * dt
+    dpy = vel[1] * dt + accel[1] * 0.5 * dt * dt
+    if limited and dpx * lx + dpy * ly > 0.0 and pos_error[0] * lx + pos_error[1] * ly > 0.0:
+        dpx = dpy = 0.0
+    # update_vel_accel_xy
+    dvx, dvy = accel[0] * dt, accel[1] * dt
+    if (
+        limited
+        and not (dvx == 0.0 and dvy == 0.0)
+        and dvx * lx + dvy * ly > 0.0
+        and vel_error[0] * lx + vel_error[1] * ly > 0.0
+        and not vel[0] * lx + vel[1] * ly < 0.0
+    ):
+        dvx = dvy = 0.0
+    return (pos[0] + dpx, pos[1] + dpy), (vel[0] + dvx, vel[1] + dvy)
+
+
 def _alpha(hz: float, dt: float) -> float:
     """AC_PID's first-order filter coefficient for a cut-off of ``hz`` (0: no filter)."""
     if hz <= 0.0:
@@ -489,33 +528,18 @@ class ArduCopterPosControl:
                 rate_des = min(max(rate_des, self.lean_rate[i] - step), self.lean_rate[i] + step)
             self.lean_rate[i] = rate_des
             self.lean[i] = G * math.tan(ang + rate_des * dt)
-        # thrust vector: horizontal from the lean angle, vertical from the U controller
-        return (self.lean[0], self.lean[1], -(G + at_up))
+        # thrust along the lean angle, its magnitude from the U controller (angle boost:
+        # the vertical part is what the throttle loop asks for)
+        up = max(G + at_up, 0.0)
+        k = up / G
+        return (self.lean[0] * k, self.lean[1] * k, -up)
 
-    # update_pos_vel_accel_xy with the limit vector (control.cpp)
     def _update_pos_vel_accel_xy(self, dt: float) -> None:
         pd, vd, ad = self.pos_des, self.vel_des, self.acc_des
-        lx, ly = self.limit_xy
-        dpx = vd[0] * dt + ad[0] * 0.5 * dt * dt
-        dpy = vd[1] * dt + ad[1] * 0.5 * dt * dt
-        limited = not (lx == 0.0 and ly == 0.0)
-        if limited:
-            ex, ey = self.pos_err_xy
-            if dpx * lx + dpy * ly > 0.0 and ex * lx + ey * ly > 0.0:
-                dpx = dpy = 0.0
-        pd[0] += dpx
-        pd[1] += dpy
-        dvx, dvy = ad[0] * dt, ad[1] * dt
-        if limited and not (dvx == 0.0 and dvy == 0.0):
-            evx, evy = self.vel_err_f[0], self.vel_err_f[1]
-            if (
-                dvx * lx + dvy * ly > 0.0
-                and evx * lx + evy * ly > 0.0
-                and not vd[0] * lx + vd[1] * ly < 0.0
-            ):
-                dvx = dvy = 0.0
-        vd[0] += dvx
-        vd[1] += dvy
+        (pd[0], pd[1]), (vd[0], vd[1]) = update_pos_vel_accel_xy(
+            (pd[0], pd[1]), (vd[0], vd[1]), (ad[0], ad[1]), dt, self.limit_xy,
+            self.pos_err_xy, (self.vel_err_f[0], self.vel_err_f[1]),
+        )  # fmt: skip
 
     def _update_pos_vel_accel_z(self, dt: float) -> None:
         pd, vd, ad = self.pos_des, self.vel_des, self.acc_des
