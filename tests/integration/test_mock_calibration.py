@@ -137,3 +137,26 @@ def test_recordings_are_where_the_readme_says() -> None:
         pytest.approx(10.0, abs=1e-3)
     )
     assert math.isclose(step.move_s, 6.0)
+
+
+@pytest.mark.parametrize(
+    ("autopilot", "dump"),
+    [("ardupilot", "arducopter_sitl_params.txt"), ("px4", "px4_sih_params.txt")],
+)
+def test_controller_parameters_have_the_real_names_and_defaults(autopilot: str, dump: str) -> None:
+    """Every parameter the ported controllers read exists in the real autopilot's dump
+    with the same default, and the mock serves it."""
+    from sitl_mocks import ArduPilotMock, Px4Mock
+    from sitl_mocks.posctl_ardupilot import ARDUCOPTER_PARAM_DEFAULTS
+    from sitl_mocks.posctl_px4 import PX4_PARAM_DEFAULTS
+
+    path = ROOT / dump
+    if not path.exists():
+        pytest.skip(f"parameter dump not found: {path}")
+    real = dict(line.rstrip("\n").split("\t") for line in path.read_text().splitlines(True))
+    table = ARDUCOPTER_PARAM_DEFAULTS if autopilot == "ardupilot" else PX4_PARAM_DEFAULTS
+    mock = ArduPilotMock() if autopilot == "ardupilot" else Px4Mock()
+    for name, default in table.items():
+        assert name in real, name
+        assert float(real[name]) == pytest.approx(default, abs=1e-6), name
+        assert mock.param(name) == pytest.approx(default, abs=1e-6), name
