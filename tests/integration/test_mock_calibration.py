@@ -43,14 +43,14 @@ def _compare(autopilot: str, name: str) -> Comparison:
 
 
 # RMS of |p_mock - p_real| over move + hold [m]: (3-D bound, along-command bound).
-# Measured (see README): ArduCopter 0.09-0.22 3-D; PX4 0.08-0.24 along-track, 0.25-0.50 3-D
+# Measured (see README): ArduCopter 0.08-0.15 3-D; PX4 0.08-0.24 along-track, 0.25-0.50 3-D
 # (the rest is the estimator wander), velocity run 0.60 along (the wander after the stop).
 BOUNDS: dict[tuple[str, str], tuple[float, float]] = {
-    ("ardupilot", "step"): (0.3, 0.3),
-    ("ardupilot", "smooth"): (0.2, 0.2),
-    ("ardupilot", "aggressive"): (0.3, 0.3),
-    ("ardupilot", "velocity"): (0.2, 0.2),
-    ("ardupilot", "diagonal"): (0.2, 0.2),
+    ("ardupilot", "step"): (0.2, 0.2),
+    ("ardupilot", "smooth"): (0.15, 0.15),
+    ("ardupilot", "aggressive"): (0.25, 0.25),
+    ("ardupilot", "velocity"): (0.15, 0.15),
+    ("ardupilot", "diagonal"): (0.15, 0.15),
     ("px4", "step"): (0.6, 0.3),
     ("px4", "smooth"): (0.5, 0.35),
     ("px4", "aggressive"): (0.4, 0.3),
