@@ -6,7 +6,10 @@ clock, 10 ms ticks; a setpoint goes out once the mock's clock has reached its re
 send time). The mock starts from the recorded state at t = 0: airborne at the recorded
 position, in GUIDED / OFFBOARD holding the previous (settle) setpoint, with the recorded
 velocity. Its position is then compared with the real one at the recorded sample times
-over move + hold (0 <= t <= T + 4 s).
+over move + hold (0 <= t <= T + 4 s). Optionally (``--estimator-bias``) its estimator
+starts with the velocity bias the recording shows over the second before t = 0 (mean
+reported velocity minus the reported position's rate: PX4 SIH's hover wander, up to
+0.4 m/s), left to decay as the mock's wander model does (5 s, no noise).
 
     python -m sitl_mocks.calibrate [--autopilot px4|ardupilot] [--json]
 
@@ -29,6 +32,7 @@ from sitl_mocks.conformance import EXPERIMENTS, Experiment, load_experiments, re
 from sitl_mocks.options import MockOptions
 
 __all__ = [
+    "SIM_VEHICLE",
     "Comparison",
     "Figures",
     "command_direction",
@@ -36,6 +40,7 @@ __all__ = [
     "compare_all",
     "figures",
     "replay",
+    "velocity_bias",
 ]
 
 _VEHICLES = Path(__file__).resolve().parent / "vehicles"
@@ -198,22 +203,42 @@ def _interp_list(
     return (pa[0] + w * (pb[0] - pa[0]), pa[1] + w * (pb[1] - pa[1]), pa[2] + w * (pb[2] - pa[2]))
 
 
+def velocity_bias(
+    exp: Experiment, at_s: float = 0.0, window_s: float = 1.0
+) -> tuple[float, float, float]:
+    """The recorded estimator's velocity bias before ``at_s`` [m/s] (NED): the mean reported
+    velocity minus the reported position's mean rate over at_s - window_s <= t <= at_s."""
+    idx = [i for i, t in enumerate(exp.t_s) if at_s - window_s <= t <= at_s]
+    if len(idx) < 2:
+        return (0.0, 0.0, 0.0)
+    i0, i1 = idx[0], idx[-1]
+    dt = exp.t_s[i1] - exp.t_s[i0]
+    out = []
+    for k in range(3):
+        v_mean = sum(exp.velocity_ned_m_s[i][k] for i in idx) / len(idx)
+        rate = (exp.position_ned_m[i1][k] - exp.position_ned_m[i0][k]) / dt if dt > 0 else 0.0
+        out.append(v_mean - rate)
+    return (out[0], out[1], out[2])
+
+
 def replay(
     autopilot: str,
     exp: Experiment,
     vehicle_toml: str | Path | None = None,
     params: dict[str, float] | None = None,
-) -> tuple[
-    list[float],
-    list[tuple[float, float, float]],
-    list[tuple[float, float, float]],
-    list[tuple[float, float]],
-]:
+    estimator_bias: bool = False,
+    start_s: float = 0.0,
+) -> Trace:
     """Replay ``exp`` into a fresh manual-clock mock over loopback MAVLink.
 
     Returns (t [s], estimated position NED [m], velocity NED [m/s], (t, tilt [deg])),
     sampled every 10 ms tick from t = 0 to the END marker.
     ``params``: parameter overrides, set over PARAM_SET before the replay.
+    ``estimator_bias``: start the mock's estimator with the recording's velocity bias
+    (:func:`velocity_bias`), decaying as the mock's wander model does (without its noise).
+    ``start_s`` (<= 0): start from the recorded state at that time, holding the settle
+    setpoint (sent at 50 Hz, as the recorder did) until t = 0; the trace then has samples
+    before t = 0 too.
     """
     from pymavlink import mavutil
 
@@ -222,8 +247,10 @@ def replay(
 
     if vehicle_toml is None:
         vehicle_toml = SIM_VEHICLE[autopilot]
-    p0 = exp.position_at(0.0)
-    v0 = _interp_list(list(exp.t_s), list(exp.velocity_ned_m_s), 0.0)
+    if start_s > 0.0:
+        raise ValueError(f"start_s must be <= 0, got {start_s!r}")
+    p0 = exp.position_at(start_s)
+    v0 = _interp_list(list(exp.t_s), list(exp.velocity_ned_m_s), start_s)
     opts = MockOptions(
         vehicle_toml=vehicle_toml, start_airborne=True, start_position_ned_m=p0, seed=0
     )
@@ -268,7 +295,9 @@ def replay(
         # the recorded state at t = 0
         with mock._lock:
             mock.sim.position_ned_m = list(p0)
-            mock.sim.velocity_ned_m_s = list(v0)
+            b = velocity_bias(exp, start_s) if estimator_bias else (0.0, 0.0, 0.0)
+            mock.sim.velocity_bias_ned_m_s = list(b)
+            mock.sim.velocity_ned_m_s = [v0[i] - b[i] for i in range(3)]
             if mock.sim.controller is not None:
                 mock.sim.controller.reset()
         t0 = mock.sim_time_s()
@@ -278,9 +307,12 @@ def replay(
         tilt: list[tuple[float, float]] = []
         k = 0
         sps = exp.setpoints
-        n_ticks = math.ceil(exp.end_s / tick) + 1
+        n_pre = round(-start_s / tick)
+        n_ticks = n_pre + math.ceil(exp.end_s / tick) + 1
         for step in range(n_ticks):
-            t = step * tick
+            t = start_s + step * tick
+            if t < -1e-9 and step % 2 == 0:
+                send(exp.previous_setpoint)
             while k < len(sps) and sps[k].t_s <= t + 1e-9:
                 send(sps[k])
                 k += 1
@@ -289,19 +321,22 @@ def replay(
                 drain()
             tr = mock.truth()
             s = mock.sim
-            ts.append(tr.sim_time_s - t0)
+            t_here = start_s + tr.sim_time_s - t0
+            ts.append(t_here)
             pos.append(tr.estimated_position_ned_m)
             vel.append(tr.velocity_ned_m_s)
             c = math.cos(s.roll_rad) * math.cos(s.pitch_rad)
-            tilt.append((tr.sim_time_s - t0, math.degrees(math.acos(max(-1.0, min(1.0, c))))))
+            tilt.append((t_here, math.degrees(math.acos(max(-1.0, min(1.0, c))))))
         return ts, pos, vel, tilt
     finally:
         conn.close()
         mock.stop()
 
 
-def compare(autopilot: str, exp: Experiment, **kw: Any) -> Comparison:
-    ts, pos, vel, tilt = replay(autopilot, exp, **kw)
+def compare(autopilot: str, exp: Experiment, estimator_bias: bool = False, **kw: Any) -> Comparison:
+    """Replay ``exp`` (:func:`replay`) and compare the mock's position with the recorded
+    one. ``estimator_bias``: start the mock's estimator with the recorded velocity bias."""
+    ts, pos, vel, tilt = replay(autopilot, exp, estimator_bias=estimator_bias, **kw)
     t_end = exp.move_s + 4.0
     u = command_direction(exp)
     diffs, along = [], []
@@ -333,6 +368,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--autopilot", choices=("ardupilot", "px4"), action="append")
     ap.add_argument("--root", help="folder of the conformance recordings")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument(
+        "--estimator-bias",
+        action="store_true",
+        help="start the mock's estimator with the velocity bias recorded before t = 0",
+    )
     a = ap.parse_args(argv)
     out: list[Comparison] = []
     for autopilot in a.autopilot or ["ardupilot", "px4"]:
@@ -340,7 +380,7 @@ def main(argv: list[str] | None = None) -> int:
         if not path.exists():
             print(f"recording not found: {path}", file=sys.stderr)
             return 2
-        out.extend(compare_all(autopilot, a.root))
+        out.extend(compare_all(autopilot, a.root, estimator_bias=a.estimator_bias))
     if a.json:
         print(json.dumps([asdict(c) for c in out], indent=1))
         return 0

@@ -134,7 +134,7 @@ def _lower_envelope(times: list[float], offsets: list[float], half_window_s: flo
     return out
 
 
-def load_experiments(path: str | Path, pre_s: float = 1.0) -> dict[str, Experiment]:
+def load_experiments(path: str | Path, pre_s: float = 2.0) -> dict[str, Experiment]:
     """Parse a conformance tlog into its experiments (keys as :data:`EXPERIMENTS`)."""
     from pymavlink import mavutil
 

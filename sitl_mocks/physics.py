@@ -272,14 +272,23 @@ class VehicleSim:
             self.gust_ned_m_s[i] = a * self.gust_ned_m_s[i] + scale * s * self.rng.gauss(0.0, 1.0)
 
     def _update_wander(self, dt_s: float) -> None:
-        if self.velocity_bias_sigma_m_s <= 0.0 or self.wander_rng is None:
+        """First-order Gauss-Markov bias: decays with velocity_bias_tau_s, driven by seeded
+        noise of std velocity_bias_sigma_m_s (none when 0: a set bias just decays)."""
+        b = self.velocity_bias_ned_m_s
+        noisy = self.velocity_bias_sigma_m_s > 0.0 and self.wander_rng is not None
+        if not noisy and b[0] == 0.0 and b[1] == 0.0 and b[2] == 0.0:
             return
         a = math.exp(-dt_s / self.velocity_bias_tau_s)
+        if not noisy:
+            for i in range(3):
+                b[i] *= a
+            return
+        rng = self.wander_rng
+        assert rng is not None
         s = self.velocity_bias_sigma_m_s * math.sqrt(1.0 - a * a)
-        b = self.velocity_bias_ned_m_s
         for i in range(3):
             scale = 0.3 if i == 2 else 1.0
-            b[i] = a * b[i] + scale * s * self.wander_rng.gauss(0.0, 1.0)
+            b[i] = a * b[i] + scale * s * rng.gauss(0.0, 1.0)
 
     def step(self, dt_s: float, target: Target | None, motor_authority: float) -> None:
         """Advance by ``dt_s`` [s]. ``target`` None or ``motor_authority`` 0: motors off.

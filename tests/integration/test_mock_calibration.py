@@ -38,8 +38,8 @@ def _load(path: str) -> dict[str, Experiment]:
 
 
 @cache
-def _compare(autopilot: str, name: str) -> Comparison:
-    return compare(autopilot, _experiments(autopilot)[name])
+def _compare(autopilot: str, name: str, estimator_bias: bool = False) -> Comparison:
+    return compare(autopilot, _experiments(autopilot)[name], estimator_bias=estimator_bias)
 
 
 # RMS of |p_mock - p_real| over move + hold [m]: (3-D bound, along-command bound).
@@ -65,6 +65,21 @@ def test_mock_position_follows_the_recording(autopilot: str, name: str) -> None:
     bound_3d, bound_along = BOUNDS[(autopilot, name)]
     assert c.rms_diff_m <= bound_3d, c
     assert c.rms_along_m <= bound_along, c
+
+
+# PX4, 3-D, with the mock's estimator started at the velocity bias the recording shows
+# before t = 0 (the wander's state; measured 0.24-0.73 m, against 0.25-1.35 m without)
+BOUNDS_WITH_BIAS = {"step": 0.45, "smooth": 0.55, "aggressive": 0.3, "velocity": 0.9,
+                    "diagonal": 0.35}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", sorted(BOUNDS_WITH_BIAS))
+def test_px4_difference_left_is_the_estimator_wander(name: str) -> None:
+    without = _compare("px4", name)
+    with_bias = _compare("px4", name, estimator_bias=True)
+    assert with_bias.rms_diff_m <= BOUNDS_WITH_BIAS[name], with_bias
+    # along the command the bias hardly matters: it is the dynamics that match
+    assert abs(with_bias.rms_along_m - without.rms_along_m) <= 0.15
 
 
 def test_every_experiment_is_bounded() -> None:
