@@ -31,7 +31,8 @@ from sitl_mocks.base import MockAutopilot
 from sitl_mocks.commands import Command, iparam
 from sitl_mocks.mission import MissionItem
 from sitl_mocks.navigation import Leg, LegLimits
-from sitl_mocks.physics import NAN, Target, hold_target
+from sitl_mocks.physics import NAN, Target, VehicleSim, hold_target
+from sitl_mocks.posctl_ardupilot import ArduCopterPosControl, stopping_point
 from sitl_mocks.px4 import FORCE_ARM_MAGIC
 
 __all__ = ["COPTER_MODES", "ArduPilotMock"]
@@ -112,10 +113,12 @@ class ArduPilotMock(MockAutopilot):
         "MISSION_CURRENT": 1.0,
     }
 
-    def _init_params(self) -> None:
-        # the vehicle's max_tilt_deg ([mock] in a profile; 35 for the built-in quad) is the
-        # lean angle limit ANGLE_MAX [cdeg] (SITL's default is 3000), so the two agree
-        self.params.set("ANGLE_MAX", round(self.vehicle_params.max_tilt_deg * 100.0))
+    def _make_vehicle(self) -> VehicleSim:
+        sim = super()._make_vehicle()
+        # AC_PosControl + attitude response, reading the parameter store (self.params) by
+        # real name every step, so a PARAM_SET changes the controller in flight
+        sim.controller = ArduCopterPosControl(self.params.view())
+        return sim
 
     # ------------------------------------------------------------------ state
     def _on_boot(self) -> None:
@@ -227,10 +230,13 @@ class ArduPilotMock(MockAutopilot):
         return self._fixed_yaw if math.isfinite(self._fixed_yaw) else self.sim.yaw_rad
 
     def _guided_stop(self) -> None:
-        """ModeGuided::init(true): hold at the current position."""
+        """ModeGuided::init(true): hold at the stopping point (``pos_control_start``)."""
         self._gt_submode = "pos"
         self._gt_leg = None
         self._gt_p = list(self.hold_here())
+        if self.armed and not self.sim.landed:
+            v = self.sim.estimated_velocity_ned_m_s()
+            self._gt_p = list(stopping_point(self.hold_here(), v, self.params.view()))
         self._gt_v = [0.0, 0.0, 0.0]
         self._gt_a = [0.0, 0.0, 0.0]
         self._gt_yaw = self.sim.yaw_rad
@@ -967,8 +973,11 @@ class ArduPilotMock(MockAutopilot):
                 a = self._gt_a
                 return Target((NAN, NAN, NAN), (NAN, NAN, self._angle_vz), (a[0], a[1], NAN),
                               self._gt_yaw)  # fmt: skip
+            # velocity/acceleration targets have no position to shape toward
+            # (input_vel_accel_NE_cm: the desired position follows the desired velocity)
+            pos = (NAN, NAN, NAN) if sub in ("velaccel", "accel") else self._gt_p
             return Target(
-                tuple(self._gt_p),  # type: ignore[arg-type]
+                tuple(pos),  # type: ignore[arg-type]
                 tuple(self._gt_v),  # type: ignore[arg-type]
                 tuple(self._gt_a),  # type: ignore[arg-type]
                 self._gt_yaw,

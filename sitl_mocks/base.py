@@ -190,6 +190,9 @@ class MockAutopilot:
         )
         sim.wind_base_ned_m_s = o.wind_ned_m_s
         sim.gust_sigma_m_s = self.faults.gust_m_s
+        if self.faults.wander_m_s > 0.0:
+            sim.velocity_bias_sigma_m_s = self.faults.wander_m_s
+            sim.wander_rng = random.Random(f"{self.options.seed}-wander")
         return sim
 
     def _init_params(self) -> None:

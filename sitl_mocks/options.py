@@ -49,6 +49,8 @@ class VehicleParams:
     max_thrust_n: float = 30.0
     max_tilt_deg: float = 35.0
     thrust_time_constant_s: float = 0.05
+    #: quadratic drag on the air-relative velocity: D = -kq |v - wind| (v - wind) [kg/m]
+    drag_quadratic_kg_m: float = 0.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -61,10 +63,10 @@ class VehicleParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise MockConfigError(f"vehicle {name} must be finite and > 0, got {value!r}")
-        if not (math.isfinite(self.drag_kg_s) and self.drag_kg_s >= 0.0):
-            raise MockConfigError(
-                f"vehicle drag_kg_s must be finite and >= 0, got {self.drag_kg_s!r}"
-            )
+        for name in ("drag_kg_s", "drag_quadratic_kg_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise MockConfigError(f"vehicle {name} must be finite and >= 0, got {value!r}")
         if self.max_tilt_deg >= 90.0:
             raise MockConfigError(f"vehicle max_tilt_deg must be < 90, got {self.max_tilt_deg!r}")
         weight_n = self.mass_kg * self.gravity_m_s2
@@ -76,15 +78,16 @@ class VehicleParams:
 
 
 _VEHICLE_KEYS = {"mass_kg", "drag_kg_s", "gravity_m_s2", "max_thrust_n"}
-_MOCK_KEYS = {"max_tilt_deg", "thrust_time_constant_s"}
+_MOCK_KEYS = {"max_tilt_deg", "thrust_time_constant_s", "drag_quadratic_kg_m"}
 
 
 def load_vehicle(path: str | Path | None) -> VehicleParams:
     """Read a vehicle profile (``configs/vehicles/*.toml``); ``None`` gives the built-in quad.
 
     Table ``[vehicle]`` supplies mass_kg, drag_kg_s, gravity_m_s2, max_thrust_n (other
-    planner keys are ignored); table ``[mock]`` supplies max_tilt_deg and
-    thrust_time_constant_s. An unknown key in ``[mock]`` is an error naming the key.
+    planner keys are ignored); table ``[mock]`` supplies max_tilt_deg,
+    thrust_time_constant_s and drag_quadratic_kg_m. An unknown key in ``[mock]`` is an
+    error naming the key.
     """
     if path is None:
         return VehicleParams()
@@ -214,6 +217,10 @@ class Faults:
     latency_s / jitter_s: one-way delay added in both directions; jitter is uniform in
     [0, jitter_s] per message (order is kept, like a serial link).
     gust_m_s: standard deviation of random wind gusts (first-order, 2 s correlation) [m/s].
+    wander_m_s: standard deviation of a bias on the estimator's velocity (first-order, 5 s
+    correlation) [m/s], like PX4 SIH's hover wander: the autopilot reports and controls on
+    the biased velocity, so in hover it sits ~bias / position gain off its setpoint while
+    reporting 0.2-0.7 m/s. 0 (default): deterministic.
     refuse_mode / refuse_arm: mode changes / arming are DENIED with a STATUSTEXT.
     schedule: scheduled faults (position jump, pilot takeover, link cut/restore, reboot).
     """
@@ -223,6 +230,7 @@ class Faults:
     latency_s: float = 0.0
     jitter_s: float = 0.0
     gust_m_s: float = 0.0
+    wander_m_s: float = 0.0
     refuse_mode: bool = False
     refuse_arm: bool = False
     schedule: tuple[ScheduledFault, ...] = field(default_factory=tuple)
@@ -232,7 +240,7 @@ class Faults:
             value = getattr(self, name)
             if not (0.0 <= value <= 1.0):
                 raise MockConfigError(f"{name} must be a probability in [0, 1], got {value!r}")
-        for name in ("latency_s", "jitter_s", "gust_m_s"):
+        for name in ("latency_s", "jitter_s", "gust_m_s", "wander_m_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise MockConfigError(f"{name} must be finite and >= 0, got {value!r}")

@@ -34,7 +34,7 @@ import math
 import struct
 import zlib
 from collections import deque
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from importlib import resources
 from typing import TYPE_CHECKING, Any
@@ -42,7 +42,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from sitl_mocks.base import MockAutopilot
 
-__all__ = ["ParamDef", "ParamService", "ParamStore", "load_table"]
+__all__ = ["ParamDef", "ParamService", "ParamStore", "ParamView", "load_table"]
 
 log = logging.getLogger(__name__)
 
@@ -191,6 +191,32 @@ class ParamStore:
     def on_change(self, hook: ChangeHook, names: Iterable[str] | None = None) -> None:
         """Call ``hook(name, value)`` after a value changes (all names, or only ``names``)."""
         self._hooks.append((frozenset(names) if names is not None else None, hook))
+
+    def view(self) -> ParamView:
+        """A live read-only ``Mapping[str, float]`` of the current values (what the ported
+        position controllers read by real name each step: a PARAM_SET applies at once)."""
+        return ParamView(self)
+
+
+class ParamView(Mapping[str, float]):
+    """Read-only live view of a :class:`ParamStore`: ``view[name]`` is ``store.get(name)``."""
+
+    __slots__ = ("_store",)
+
+    def __init__(self, store: ParamStore) -> None:
+        self._store = store
+
+    def __getitem__(self, name: str) -> float:
+        return self._store.get(name)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._store.names())
+
+    def __len__(self) -> int:
+        return len(self._store)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._store
 
 
 class ParamService:

@@ -11,6 +11,13 @@ Controller (what an autopilot's multicopter position controller does, simplified
 ``T_cmd = m (a_cmd - g) + kd v`` (the drag of the vehicle's own velocity is a known
 model term; wind is not known and is removed by the integral). Setpoint fields that
 are NaN are not controlled, as in PX4's trajectory_setpoint.
+
+An autopilot's own position controller can replace that generic cascade: set
+``VehicleSim.controller`` to an :class:`AccelController` (``sitl_mocks.posctl_ardupilot``,
+``sitl_mocks.posctl_px4``). It returns the specific thrust (thrust / mass, NED, gravity
+included) and does its own tilt limiting; the physics then only bounds the thrust by
+what the rotors can give and applies the thrust lag and the drag (linear ``drag_kg_s``
+plus quadratic ``drag_quadratic_kg_m``, both on the air-relative velocity).
 """
 
 from __future__ import annotations
@@ -18,10 +25,18 @@ from __future__ import annotations
 import math
 import random
 from dataclasses import dataclass
+from typing import Protocol
 
 from sitl_mocks.options import VehicleParams
 
-__all__ = ["ControllerGains", "Target", "VehicleSim", "gains_for", "hold_target"]
+__all__ = [
+    "AccelController",
+    "ControllerGains",
+    "Target",
+    "VehicleSim",
+    "gains_for",
+    "hold_target",
+]
 
 NAN = math.nan
 
@@ -39,6 +54,24 @@ class Target:
     acceleration_ned_m_s2: tuple[float, float, float] = (NAN, NAN, NAN)
     yaw_rad: float = NAN
     yaw_rate_rad_s: float = NAN
+
+
+class AccelController(Protocol):
+    """An autopilot's position controller as the physics sees it (NED, SI units)."""
+
+    def reset(self) -> None:
+        """Motors off / disarmed: forget the controller state."""
+
+    def update(
+        self,
+        dt: float,
+        target: Target,
+        pos: tuple[float, float, float],
+        vel: tuple[float, float, float],
+    ) -> tuple[float, float, float]:
+        """Specific thrust (thrust / mass) [m/s^2] in NED, gravity included, for the
+        estimated position ``pos`` [m] and velocity ``vel`` [m/s]."""
+        ...
 
 
 def hold_target(position_ned_m: tuple[float, float, float], yaw_rad: float = NAN) -> Target:
@@ -93,6 +126,11 @@ class VehicleSim:
         self.params = params
         self.gains = gains or gains_for(params)
         self.max_tilt_deg = params.max_tilt_deg  # the owning mock sets it from its parameters
+        self.controller: AccelController | None = None
+        #: the autopilot controller runs at this period (its output held in between) [s]
+        self.controller_period_s = 0.01
+        self._ctl_elapsed_s = 0.0
+        self._ctl_out: tuple[float, float, float] | None = None
         self.rng = rng
         self.ground_down_m = (
             ground_down_m if ground_down_m is not None else (0.0 if airborne else position_ned_m[2])
@@ -117,11 +155,21 @@ class VehicleSim:
         self.gust_tau_s = 2.0
         self.gust_ned_m_s = [0.0, 0.0, 0.0]
         self.transient_gust_ned_m_s = (0.0, 0.0, 0.0)
+        # estimator wander: a seeded first-order bias on the estimated velocity (0: off)
+        self.velocity_bias_sigma_m_s = 0.0
+        self.velocity_bias_tau_s = 5.0
+        self.velocity_bias_ned_m_s = [0.0, 0.0, 0.0]
+        self.wander_rng: random.Random | None = None
 
     # --- estimator view (what the autopilot reports and controls on) ---
     def estimated_position_ned_m(self) -> tuple[float, float, float]:
         p, o = self.position_ned_m, self.estimate_offset_ned_m
         return (p[0] + o[0], p[1] + o[1], p[2] + o[2])
+
+    def estimated_velocity_ned_m_s(self) -> tuple[float, float, float]:
+        """Velocity as the autopilot's estimator reports it (true + wander bias) [m/s]."""
+        v, b = self.velocity_ned_m_s, self.velocity_bias_ned_m_s
+        return (v[0] + b[0], v[1] + b[1], v[2] + b[2])
 
     def wind_ned_m_s(self) -> tuple[float, float, float]:
         b, g, t = self.wind_base_ned_m_s, self.gust_ned_m_s, self.transient_gust_ned_m_s
@@ -191,6 +239,18 @@ class VehicleSim:
         k = max_xy / txy if txy > max_xy else 1.0
         return [t_cmd[0] * k, t_cmd[1] * k, -t_up]
 
+    def _limit_thrust_magnitude(self, t_cmd: list[float]) -> list[float]:
+        """What the rotors can give: upward, at least min_thrust_fraction of the weight
+        and at most max_thrust_n in magnitude (tilt is the autopilot controller's job)."""
+        prm = self.params
+        weight_n = prm.mass_kg * prm.gravity_m_s2
+        t_up = max(-t_cmd[2], self.gains.min_thrust_fraction * weight_n)
+        t_up = min(t_up, prm.max_thrust_n)
+        txy = math.hypot(t_cmd[0], t_cmd[1])
+        max_xy = math.sqrt(max(prm.max_thrust_n**2 - t_up**2, 0.0))
+        k = max_xy / txy if txy > max_xy else 1.0
+        return [t_cmd[0] * k, t_cmd[1] * k, -t_up]
+
     def _update_yaw(self, target: Target, dt_s: float) -> None:
         g = self.gains
         if math.isfinite(target.yaw_rad):
@@ -212,6 +272,25 @@ class VehicleSim:
             scale = 0.3 if i == 2 else 1.0  # vertical gusts are weaker
             self.gust_ned_m_s[i] = a * self.gust_ned_m_s[i] + scale * s * self.rng.gauss(0.0, 1.0)
 
+    def _update_wander(self, dt_s: float) -> None:
+        """First-order Gauss-Markov bias: decays with velocity_bias_tau_s, driven by seeded
+        noise of std velocity_bias_sigma_m_s (none when 0: a set bias just decays)."""
+        b = self.velocity_bias_ned_m_s
+        noisy = self.velocity_bias_sigma_m_s > 0.0 and self.wander_rng is not None
+        if not noisy and b[0] == 0.0 and b[1] == 0.0 and b[2] == 0.0:
+            return
+        a = math.exp(-dt_s / self.velocity_bias_tau_s)
+        if not noisy:
+            for i in range(3):
+                b[i] *= a
+            return
+        rng = self.wander_rng
+        assert rng is not None
+        s = self.velocity_bias_sigma_m_s * math.sqrt(1.0 - a * a)
+        for i in range(3):
+            scale = 0.3 if i == 2 else 1.0
+            b[i] = a * b[i] + scale * s * rng.gauss(0.0, 1.0)
+
     def step(self, dt_s: float, target: Target | None, motor_authority: float) -> None:
         """Advance by ``dt_s`` [s]. ``target`` None or ``motor_authority`` 0: motors off.
 
@@ -219,12 +298,34 @@ class VehicleSim:
         """
         prm = self.params
         self._update_wind(dt_s)
+        self._update_wander(dt_s)
+        ctl = self.controller
         if target is None or motor_authority <= 0.0:
             t_cmd = [0.0, 0.0, 0.0]
             self.integral_m_s2 = [0.0, 0.0, 0.0]
+            if ctl is not None:
+                ctl.reset()
+                self._ctl_out = None
         else:
             self._update_yaw(target, dt_s)
-            t_cmd = self._thrust_command(target, dt_s)
+            if ctl is None:
+                t_cmd = self._thrust_command(target, dt_s)
+            else:
+                if self.landed:
+                    ctl.reset()  # on the ground the autopilot keeps its controllers relaxed
+                    self._ctl_out = None
+                self._ctl_elapsed_s += dt_s
+                f = self._ctl_out
+                if f is None or self._ctl_elapsed_s >= self.controller_period_s - 1e-9:
+                    f = ctl.update(
+                        self._ctl_elapsed_s,
+                        target,
+                        self.estimated_position_ned_m(),
+                        self.estimated_velocity_ned_m_s(),
+                    )
+                    self._ctl_out = f
+                    self._ctl_elapsed_s = 0.0
+                t_cmd = self._limit_thrust_magnitude([prm.mass_kg * c for c in f])
             if motor_authority < 1.0:
                 mag = math.sqrt(sum(c * c for c in t_cmd))
                 cap = motor_authority * prm.max_thrust_n
@@ -238,10 +339,15 @@ class VehicleSim:
         v = self.velocity_ned_m_s
         p = self.position_ned_m
         m = prm.mass_kg
+        rx, ry, rz = v[0] - wind[0], v[1] - wind[1], v[2] - wind[2]
+        kd = prm.drag_kg_s
+        kq = prm.drag_quadratic_kg_m
+        if kq > 0.0:
+            kd = kd + kq * math.sqrt(rx * rx + ry * ry + rz * rz)
         acc = [
-            (th[0] - prm.drag_kg_s * (v[0] - wind[0])) / m,
-            (th[1] - prm.drag_kg_s * (v[1] - wind[1])) / m,
-            prm.gravity_m_s2 + (th[2] - prm.drag_kg_s * (v[2] - wind[2])) / m,
+            (th[0] - kd * rx) / m,
+            (th[1] - kd * ry) / m,
+            prm.gravity_m_s2 + (th[2] - kd * rz) / m,
         ]
         weight_n = m * prm.gravity_m_s2
         on_ground = p[2] >= self.ground_down_m - 1e-6

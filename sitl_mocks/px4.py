@@ -23,7 +23,8 @@ from sitl_mocks.autonav import MissionRunner, RunnerEvent, item_goal_ned
 from sitl_mocks.base import MockAutopilot
 from sitl_mocks.commands import Command, iparam
 from sitl_mocks.navigation import Leg, LegLimits
-from sitl_mocks.physics import NAN, Target, hold_target
+from sitl_mocks.physics import NAN, Target, VehicleSim, hold_target
+from sitl_mocks.posctl_px4 import Px4PosControl
 
 __all__ = ["PX4_MODES", "Px4Mock"]
 
@@ -96,10 +97,14 @@ class Px4Mock(MockAutopilot):
         "GPS_GLOBAL_ORIGIN": 0.1,
     }
 
-    def _init_params(self) -> None:
-        # the vehicle's max_tilt_deg ([mock] in a profile; 35 for the built-in quad) is the
-        # tilt limit MPC_TILTMAX_AIR (SIH's default is 45), so the two always agree
-        self.params.set("MPC_TILTMAX_AIR", self.vehicle_params.max_tilt_deg)
+    def _make_vehicle(self) -> VehicleSim:
+        sim = super()._make_vehicle()
+        vp = self.vehicle_params
+        hover = vp.mass_kg * vp.gravity_m_s2 / vp.max_thrust_n
+        # PositionControl + attitude response, reading the parameter store (self.params) by
+        # real name every step, so a PARAM_SET changes the controller in flight
+        sim.controller = Px4PosControl(self.params.view(), hover_thrust=hover)
+        return sim
 
     # ------------------------------------------------------------------ state
     def _on_boot(self) -> None:

@@ -140,7 +140,7 @@ class TelemetryService:
 
     def msg_local_position_ned(self) -> Any:
         p = self.mock.sim.estimated_position_ned_m()
-        v = self.mock.sim.velocity_ned_m_s
+        v = self.mock.sim.estimated_velocity_ned_m_s()  # the estimator's (wander included)
         return self.mock.m.MAVLink_local_position_ned_message(
             self.mock.boot_time_ms(), p[0], p[1], p[2], v[0], v[1], v[2]
         )
@@ -148,7 +148,7 @@ class TelemetryService:
     def msg_global_position_int(self) -> Any:
         mock = self.mock
         p = mock.sim.estimated_position_ned_m()
-        v = mock.sim.velocity_ned_m_s
+        v = mock.sim.estimated_velocity_ned_m_s()
         lat, lon, alt = mock.geodetic(p)
         rel_alt_m = mock.home_ned_m()[2] - p[2]
         hdg = round(math.degrees(mock.sim.yaw_rad) % 360.0 * 100) % 36000
@@ -213,7 +213,7 @@ class TelemetryService:
         m = mock.m
         s = mock.sim
         p = s.estimated_position_ned_m()
-        vb = s.ned_to_body(s.velocity_ned_m_s)
+        vb = s.ned_to_body(s.estimated_velocity_ned_m_s())
         nan21 = [NAN] + [0.0] * 20
         return m.MAVLink_odometry_message(
             mock.boot_time_us(), m.MAV_FRAME_LOCAL_NED, m.MAV_FRAME_BODY_FRD,

@@ -149,15 +149,19 @@ def test_python_accessor_checks_names_and_values() -> None:
         MockOptions(params={"WPNAV_SPEED": math.nan})
 
 
-def test_tilt_parameter_follows_the_vehicle_profile_and_limits_the_physics() -> None:
+def test_tilt_parameters_start_at_the_real_defaults_whatever_the_profile() -> None:
+    """ANGLE_MAX / MPC_TILTMAX_AIR are the real autopilots' defaults (30 deg, 45 deg), not
+    the vehicle profile's max_tilt_deg: a mock is at least as hard as the real autopilot."""
     root = Path(__file__).resolve().parents[2]
     heli = root / "configs" / "vehicles"
     profiles = sorted(heli.glob("*.toml"))
     assert profiles
-    copter = ArduPilotMock(options=MockOptions(vehicle_toml=profiles[0]), manual_clock=True)
-    assert copter.params.get("ANGLE_MAX") == round(copter.vehicle_params.max_tilt_deg * 100)
+    for profile in profiles:
+        copter = ArduPilotMock(options=MockOptions(vehicle_toml=profile), manual_clock=True)
+        assert copter.params.get("ANGLE_MAX") == 3000.0, profile.name
+        px4 = Px4Mock(options=MockOptions(vehicle_toml=profile), manual_clock=True)
+        assert px4.params.get("MPC_TILTMAX_AIR") == pytest.approx(45.0), profile.name
     px4 = Px4Mock(manual_clock=True)
-    assert px4.params.get("MPC_TILTMAX_AIR") == pytest.approx(35.0)  # built-in quad's limit
     px4.start()
     try:
         px4.params.set("MPC_TILTMAX_AIR", 20.0)
