@@ -116,8 +116,10 @@ class ArduPilotMock(MockAutopilot):
     def _make_vehicle(self) -> VehicleSim:
         sim = super()._make_vehicle()
         # AC_PosControl + attitude response, reading the parameter store (self.params) by
-        # real name every step, so a PARAM_SET changes the controller in flight
-        sim.controller = ArduCopterPosControl(self.params.view())
+        # real name every step, so a PARAM_SET changes the controller in flight; a
+        # DO_CHANGE_SPEED / RTL_SPEED overrides WPNAV_SPEED* for it (_update_speed_overrides)
+        self._psc_overrides: dict[str, float] = {}
+        sim.controller = ArduCopterPosControl(self.params.view(self._psc_overrides))
         return sim
 
     # ------------------------------------------------------------------ state
@@ -148,8 +150,13 @@ class ArduPilotMock(MockAutopilot):
         self._rtl_leg: Leg | None = None
         self._rtl_loiter_until_s: float | None = None
         self._origin_sent = False
+        # AUTO waypoints go to AC_PosControl as positions: its shaping (WPNAV_SPEED /
+        # WPNAV_ACCEL / PSC_JERK_XY) flies the leg, as the real position controller does
         self._runner = MissionRunner(
-            self, self._nav_limits, lambda: self.params.get("WPNAV_RADIUS") / 100.0
+            self,
+            self._nav_limits,
+            lambda: self.params.get("WPNAV_RADIUS") / 100.0,
+            goal_targets=True,
         )
         self._auto_land_at: tuple[float, float, float] | None = None
         if self.options.start_airborne and self._t_s == 0.0:
@@ -953,7 +960,23 @@ class ArduPilotMock(MockAutopilot):
     def _tilt_limit_deg(self) -> float:
         return self.params.get("ANGLE_MAX") / 100.0
 
+    def _update_speed_overrides(self) -> None:
+        """DO_CHANGE_SPEED (and RTL_SPEED) reach the position controller as
+        ``ModeGuided::set_speed_xy`` / ``set_speed_up`` / ``set_speed_down`` and
+        ``AC_WPNav::set_speed_NE_cms`` pass them on (``pos_control->set_max_speed_accel_NE_cm``
+        / ``_U_cm``): the shaping's speed limits, without changing the stored WPNAV_SPEED*."""
+        o = dict(self._speed_override)
+        if self._mode == "AUTO" and self._runner.speed_override_m_s is not None:
+            o["xy"] = self._runner.speed_override_m_s
+        ov = self._psc_overrides
+        ov.clear()
+        for key, name in (("xy", "WPNAV_SPEED"), ("up", "WPNAV_SPEED_UP"),
+                          ("down", "WPNAV_SPEED_DN")):  # fmt: skip
+            if key in o:
+                ov[name] = o[key] * 100.0  # [cm/s], as stored
+
     def _control_target(self) -> Target | None:
+        self._update_speed_overrides()
         mode = self._mode
         sim = self.sim
         yaw = self._yaw_target()
@@ -963,12 +986,13 @@ class ArduPilotMock(MockAutopilot):
                 return self.ground_idle_target()
             sub = self._gt_submode
             if sub in ("wp", "takeoff") and self._gt_leg is not None:
-                lim = self._nav_limits()
-                t = self._gt_leg.step(dt, lim)
+                # the destination itself goes to AC_PosControl (ModeGuided::pos_control_run:
+                # input_pos_NEU_cm; takeoff: input_pos_vel_accel_U_cm), whose shaping limits
+                # speed, acceleration and jerk; the leg only times "arrived"
+                leg = self._gt_leg
+                t = leg.step(dt, self._nav_limits())
                 leg_yaw = self._gt_yaw if math.isfinite(self._gt_yaw) else t.yaw_rad
-                return Target(
-                    t.position_ned_m, t.velocity_ned_m_s, t.acceleration_ned_m_s2, leg_yaw
-                )
+                return Target(leg.goal, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), leg_yaw)
             if sub == "angle":
                 a = self._gt_a
                 return Target((NAN, NAN, NAN), (NAN, NAN, self._angle_vz), (a[0], a[1], NAN),
@@ -1006,8 +1030,8 @@ class ArduPilotMock(MockAutopilot):
             if self._rtl_phase == "loiter" or self._rtl_leg is None:
                 h = self.home_ned_m()
                 return hold_target((h[0], h[1], self.hold_here()[2]), yaw)
-            t = self._rtl_leg.step(dt, self._nav_limits())
-            return Target(t.position_ned_m, t.velocity_ned_m_s, t.acceleration_ned_m_s2, yaw)
+            self._rtl_leg.step(dt, self._nav_limits())  # times "arrived"
+            return Target(self._rtl_leg.goal, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), yaw)
         if mode in ("STABILIZE", "ALT_HOLD", "ACRO"):
             h = self._hold_pos
             return Target((NAN, NAN, h[2]), (0.0, 0.0, 0.0), (NAN, NAN, NAN), yaw)

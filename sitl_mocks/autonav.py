@@ -19,6 +19,7 @@ Latitude and longitude 0/0 mean "here" (ArduPilot's convention for takeoff/land 
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -72,10 +73,15 @@ class MissionRunner:
         mock: MockAutopilot,
         limits: Callable[[], LegLimits],
         acceptance_m: Callable[[], float],
+        goal_targets: bool = False,
     ) -> None:
         self.mock = mock
         self.limits = limits
         self.acceptance_m = acceptance_m
+        #: True: hand the position controller the waypoint itself (position only; its own
+        #: shaping limits speed and acceleration: the ArduPilot mock's AC_PosControl port);
+        #: False: the leg's moving target with velocity/acceleration feed-forward
+        self.goal_targets = goal_targets
         self.seq = -1
         self.leg: Leg | None = None
         self.hold_until_s: float | None = None
@@ -131,10 +137,11 @@ class MissionRunner:
         self.leg = None
         self.hold_pos = here
 
-    def _limits(self) -> LegLimits:
+    def current_limits(self) -> LegLimits:
+        """The leg limits now: the personality's, with a mission DO_CHANGE_SPEED applied."""
         lim = self.limits()
         if self.speed_override_m_s is not None:
-            return LegLimits(self.speed_override_m_s, lim.accel_m_s2, lim.up_m_s, lim.down_m_s)
+            return dataclasses.replace(lim, speed_m_s=self.speed_override_m_s)
         return lim
 
     def step(self, dt_s: float) -> Target | RunnerEvent:
@@ -160,7 +167,7 @@ class MissionRunner:
             if mock.sim_time_s() >= self.hold_until_s:
                 self._begin(self.seq + 1)
             return hold_target(leg.goal, yaw)
-        target = leg.step(dt_s, self._limits())
+        target = leg.step(dt_s, self.current_limits())
         here = mock.hold_here()
         dist = sum((here[i] - leg.goal[i]) ** 2 for i in range(3)) ** 0.5
         radius = (
@@ -175,6 +182,8 @@ class MissionRunner:
             mock.mission.reached(self.seq)
             hold_s = item.param1 if item.command in (CMD_WAYPOINT, CMD_LOITER_TIME) else 0.0
             self.hold_until_s = mock.sim_time_s() + max(hold_s, 0.0)
+        if self.goal_targets:
+            return Target(leg.goal, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), yaw)
         return Target(
             target.position_ned_m, target.velocity_ned_m_s, target.acceleration_ned_m_s2, yaw
         )

@@ -192,21 +192,28 @@ class ParamStore:
         """Call ``hook(name, value)`` after a value changes (all names, or only ``names``)."""
         self._hooks.append((frozenset(names) if names is not None else None, hook))
 
-    def view(self) -> ParamView:
+    def view(self, overrides: Mapping[str, float] | None = None) -> ParamView:
         """A live read-only ``Mapping[str, float]`` of the current values (what the ported
-        position controllers read by real name each step: a PARAM_SET applies at once)."""
-        return ParamView(self)
+        position controllers read by real name each step: a PARAM_SET applies at once).
+        ``overrides`` (a live mapping too, e.g. a DO_CHANGE_SPEED speed) wins where it has
+        a name; it does not change the stored parameter."""
+        return ParamView(self, overrides)
 
 
 class ParamView(Mapping[str, float]):
-    """Read-only live view of a :class:`ParamStore`: ``view[name]`` is ``store.get(name)``."""
+    """Read-only live view of a :class:`ParamStore`: ``view[name]`` is ``store.get(name)``,
+    or ``overrides[name]`` where the overrides mapping holds it."""
 
-    __slots__ = ("_store",)
+    __slots__ = ("_overrides", "_store")
 
-    def __init__(self, store: ParamStore) -> None:
+    def __init__(self, store: ParamStore, overrides: Mapping[str, float] | None = None) -> None:
         self._store = store
+        self._overrides = overrides
 
     def __getitem__(self, name: str) -> float:
+        o = self._overrides
+        if o is not None and name in o:
+            return o[name]
         return self._store.get(name)
 
     def __iter__(self) -> Iterator[str]:

@@ -501,7 +501,16 @@ class ArduCopterPosControl:
             atx, aty, limited = limit_accel_xy(vd[0], vd[1], atx, aty, accel_max)
             self.limit_xy = lim_vec if limited else (0.0, 0.0)
         else:
-            atx = aty = 0.0
+            # no horizontal position or velocity: an acceleration alone is a lean-angle
+            # command (the mock's GUIDED angle sub-mode of SET_ATTITUDE_TARGET, which real
+            # ArduCopter hands to attitude_control->input_quaternion, no NE controller),
+            # within the lean angle limit; none: level
+            angle_cd = prm["PSC_ANGLE_MAX"] * 100.0
+            if angle_cd <= 0.0:
+                angle_cd = prm["ANGLE_MAX"]
+            angle_cd = min(max(angle_cd, 1000.0), 8000.0)
+            accel_max = G * math.tan(math.radians(angle_cd * 0.01))
+            atx, aty, _ = _limit_length(axy_in[0], axy_in[1], accel_max)
             self.limit_xy = (0.0, 0.0)
             self.integ[0] = self.integ[1] = 0.0
         # ---- update_U_controller (throttle loop ideal)

@@ -129,6 +129,15 @@ def horizontal_speed(mock: Any) -> float:
     return math.hypot(v[0], v[1])
 
 
+def cruise_speed(samples: list[float]) -> float:
+    """The speed a leg cruises at: the median of the samples above half the peak (the
+    ported position controllers overshoot the cruise speed briefly at the end of the
+    acceleration, as the real ones lag a moving setpoint) [m/s]."""
+    peak = max(samples)
+    fast = sorted(x for x in samples if x > 0.5 * peak)
+    return fast[len(fast) // 2]
+
+
 def pump_until(client: Any, mock: Any, predicate: Any, timeout_s: float) -> Any:
     """Advance the mock (draining the client every 0.1 s) until predicate(truth()) holds."""
     waited = 0.0

@@ -14,6 +14,7 @@ from sitl_mocks.params import ParamError, load_table
 from tests.integration._surface import (
     M,
     copter_airborne,
+    cruise_speed,
     horizontal_speed,
     make_mock,
     offset_deg,
@@ -191,11 +192,12 @@ def test_cruise_speed_parameter_changes_the_flight(kind, mav_client) -> None:  #
             1, 1, frame, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 1, 0, math.nan, x, y, 5.0
         )
         assert client.wait_ack(M.MAV_CMD_DO_REPOSITION).result == M.MAV_RESULT_ACCEPTED
-        peak = 0.0
+        speeds = []
         for _ in range(80):
             client.pump(0.1)
-            peak = max(peak, horizontal_speed(mock))
-        assert peak == pytest.approx(speed, abs=0.3)
+            speeds.append(horizontal_speed(mock))
+        assert cruise_speed(speeds) == pytest.approx(speed, abs=0.3)
+        assert max(speeds) <= 1.25 * speed
         pump_until(client, mock, lambda t: abs(t.position_ned_m[0] - 30.0) < 0.3, 20.0)
     finally:
         mock.stop()

@@ -12,6 +12,7 @@ from tests.integration._surface import (
     M,
     arm,
     copter_airborne,
+    cruise_speed,
     horizontal_speed,
     make_mock,
     offset_deg,
@@ -58,13 +59,15 @@ def test_px4_reposition_switches_to_hold_and_flies_there(px4, mav_client) -> Non
     assert set_mode(client, px4, 3) == M.MAV_RESULT_ACCEPTED  # POSCTL, so the switch shows
     assert _reposition(client, 15.0, -6.0, 8.0) == M.MAV_RESULT_ACCEPTED
     assert px4.truth().mode == "HOLD"
-    peak = 0.0
+    speeds = []
     for _ in range(200):
         client.pump(0.1)
-        peak = max(peak, horizontal_speed(px4))
+        speeds.append(horizontal_speed(px4))
     t = px4.truth()
     assert math.dist(t.position_ned_m, (15.0, -6.0, -8.0)) < 0.3
-    assert peak == pytest.approx(px4.params.get("MPC_XY_CRUISE"), abs=0.5)  # 5 m/s cruise
+    cruise = px4.params.get("MPC_XY_CRUISE")  # 5 m/s
+    assert cruise_speed(speeds) == pytest.approx(cruise, abs=0.5)
+    assert max(speeds) <= 1.25 * cruise  # the controller's overshoot stays small
 
 
 def test_copter_reposition_goes_guided_and_flies_there(copter, mav_client) -> None:  # type: ignore[no-untyped-def]
@@ -189,11 +192,13 @@ def test_change_speed_sets_the_goto_speed(kind, mav_client) -> None:  # type: ig
                 0, 1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 3576, round(lat * 1e7),
                 round(lon * 1e7), 5.0, 0, 0, 0, 0, 0, 0, 0, 0,
             )  # fmt: skip
-        peak = 0.0
+        speeds = []
         for _ in range(100):
             client.pump(0.1)
-            peak = max(peak, horizontal_speed(mock))
-        assert peak == pytest.approx(2.0, abs=0.25)  # not the 5 / 10 m/s cruise default
+            speeds.append(horizontal_speed(mock))
+        # not the 5 / 10 m/s cruise default
+        assert cruise_speed(speeds) == pytest.approx(2.0, abs=0.25)
+        assert max(speeds) <= 1.25 * 2.0
         client.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, 0.0, -1)  # speed must be > 0
         assert client.wait_ack(M.MAV_CMD_DO_CHANGE_SPEED).result == M.MAV_RESULT_DENIED
     finally:
