@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import signal
 import sys
 import threading
@@ -59,6 +60,17 @@ def _fault(text: str) -> ScheduledFault:
         raise argparse.ArgumentTypeError(f"fault {text!r}: {exc}") from None
 
 
+def _param(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    try:
+        number = float(value)
+    except ValueError:
+        number = math.nan
+    if not sep or not name or not math.isfinite(number):
+        raise argparse.ArgumentTypeError(f"expected NAME=NUMBER, got {text!r}")
+    return name.strip(), number
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m sitl_mocks", description=__doc__)
     sub = parser.add_subparsers(dest="autopilot", required=True)
@@ -76,6 +88,12 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--jitter", type=float, default=0.0, help="extra uniform delay [s]")
         p.add_argument("--wind", type=_vec3, default=(0.0, 0.0, 0.0), help="wind N,E,D [m/s]")
         p.add_argument("--gust", type=float, default=0.0, help="gust std deviation [m/s]")
+        p.add_argument(
+            "--wander",
+            type=float,
+            default=0.0,
+            help="estimator velocity-bias std [m/s] (PX4 SIH-like hover wander; 0 = off)",
+        )
         p.add_argument("--refuse-mode", action="store_true", help="deny every mode change")
         p.add_argument("--refuse-arm", action="store_true", help="deny arming")
         p.add_argument("--record", default=None, help="write all traffic to FILE.tlog")
@@ -109,6 +127,14 @@ def build_parser() -> argparse.ArgumentParser:
             default=name == "ardupilot",
             help="hold sim time at 0 until the first client connects (like ArduPilot SITL)",
         )
+        p.add_argument(
+            "--param",
+            type=_param,
+            action="append",
+            default=[],
+            metavar="NAME=VALUE",
+            help="initial parameter value, real name and units (repeatable)",
+        )
         p.add_argument("--system-id", type=int, default=1)
         p.add_argument("--allow-remote", action="store_true", help="allow a non-loopback host")
         p.add_argument("--quiet", action="store_true", help="no periodic status lines")
@@ -136,6 +162,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             spool_up_s=args.spool_up,
             early_mode_override_s=args.early_override,
             clock_starts_on_connect=args.clock_on_connect,
+            params=dict(args.param),
         )
         faults = Faults(
             loss_up=args.loss_up,
@@ -143,6 +170,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             latency_s=args.latency,
             jitter_s=args.jitter,
             gust_m_s=args.gust,
+            wander_m_s=args.wander,
             refuse_mode=args.refuse_mode,
             refuse_arm=args.refuse_arm,
             schedule=tuple(args.fault),

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -48,6 +49,8 @@ class VehicleParams:
     max_thrust_n: float = 30.0
     max_tilt_deg: float = 35.0
     thrust_time_constant_s: float = 0.05
+    #: quadratic drag on the air-relative velocity: D = -kq |v - wind| (v - wind) [kg/m]
+    drag_quadratic_kg_m: float = 0.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -60,10 +63,10 @@ class VehicleParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise MockConfigError(f"vehicle {name} must be finite and > 0, got {value!r}")
-        if not (math.isfinite(self.drag_kg_s) and self.drag_kg_s >= 0.0):
-            raise MockConfigError(
-                f"vehicle drag_kg_s must be finite and >= 0, got {self.drag_kg_s!r}"
-            )
+        for name in ("drag_kg_s", "drag_quadratic_kg_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise MockConfigError(f"vehicle {name} must be finite and >= 0, got {value!r}")
         if self.max_tilt_deg >= 90.0:
             raise MockConfigError(f"vehicle max_tilt_deg must be < 90, got {self.max_tilt_deg!r}")
         weight_n = self.mass_kg * self.gravity_m_s2
@@ -75,15 +78,16 @@ class VehicleParams:
 
 
 _VEHICLE_KEYS = {"mass_kg", "drag_kg_s", "gravity_m_s2", "max_thrust_n"}
-_MOCK_KEYS = {"max_tilt_deg", "thrust_time_constant_s"}
+_MOCK_KEYS = {"max_tilt_deg", "thrust_time_constant_s", "drag_quadratic_kg_m"}
 
 
 def load_vehicle(path: str | Path | None) -> VehicleParams:
     """Read a vehicle profile (``configs/vehicles/*.toml``); ``None`` gives the built-in quad.
 
     Table ``[vehicle]`` supplies mass_kg, drag_kg_s, gravity_m_s2, max_thrust_n (other
-    planner keys are ignored); table ``[mock]`` supplies max_tilt_deg and
-    thrust_time_constant_s. An unknown key in ``[mock]`` is an error naming the key.
+    planner keys are ignored); table ``[mock]`` supplies max_tilt_deg,
+    thrust_time_constant_s and drag_quadratic_kg_m. An unknown key in ``[mock]`` is an
+    error naming the key.
     """
     if path is None:
         return VehicleParams()
@@ -132,6 +136,9 @@ class MockOptions:
     ready_delay_s: sim seconds after boot before the autopilot is armable (PX4: pre-arm
     checks pass and home is set; ArduPilot: the EKF has a position estimate).
     ``None`` picks the test-friendly default: 1.0 s for PX4, 2.0 s for ArduPilot.
+    params: initial parameter values by real name, in the autopilot's units (e.g.
+    ``{"WPNAV_SPEED": 500}`` cm/s, ``{"MPC_XY_CRUISE": 3.0}`` m/s); an unknown name or a
+    value the parameter cannot take is a MockConfigError when the mock is made.
     """
 
     vehicle_toml: str | Path | None = None
@@ -149,6 +156,7 @@ class MockOptions:
     home_lat_deg: float = 47.397742  # PX4 SITL's default home (Zurich)
     home_lon_deg: float = 8.545594
     home_alt_m: float = 488.0  # AMSL of the local origin's ground
+    params: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.speedup) and self.speedup > 0.0):
@@ -159,6 +167,11 @@ class MockOptions:
             math.isfinite(self.ready_delay_s) and self.ready_delay_s >= 0.0
         ):
             raise MockConfigError(f"ready_delay_s must be >= 0, got {self.ready_delay_s!r}")
+        for key, value in self.params.items():
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise MockConfigError(f"params[{key!r}] must be a number, got {value!r}")
+            if not math.isfinite(value):
+                raise MockConfigError(f"params[{key!r}] must be finite, got {value!r}")
         for name in ("spool_up_s", "early_mode_override_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
@@ -204,6 +217,10 @@ class Faults:
     latency_s / jitter_s: one-way delay added in both directions; jitter is uniform in
     [0, jitter_s] per message (order is kept, like a serial link).
     gust_m_s: standard deviation of random wind gusts (first-order, 2 s correlation) [m/s].
+    wander_m_s: standard deviation of a bias on the estimator's velocity (first-order, 5 s
+    correlation) [m/s], like PX4 SIH's hover wander: the autopilot reports and controls on
+    the biased velocity, so in hover it sits ~bias / position gain off its setpoint while
+    reporting 0.2-0.7 m/s. 0 (default): deterministic.
     refuse_mode / refuse_arm: mode changes / arming are DENIED with a STATUSTEXT.
     schedule: scheduled faults (position jump, pilot takeover, link cut/restore, reboot).
     """
@@ -213,6 +230,7 @@ class Faults:
     latency_s: float = 0.0
     jitter_s: float = 0.0
     gust_m_s: float = 0.0
+    wander_m_s: float = 0.0
     refuse_mode: bool = False
     refuse_arm: bool = False
     schedule: tuple[ScheduledFault, ...] = field(default_factory=tuple)
@@ -222,7 +240,7 @@ class Faults:
             value = getattr(self, name)
             if not (0.0 <= value <= 1.0):
                 raise MockConfigError(f"{name} must be a probability in [0, 1], got {value!r}")
-        for name in ("latency_s", "jitter_s", "gust_m_s"):
+        for name in ("latency_s", "jitter_s", "gust_m_s", "wander_m_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise MockConfigError(f"{name} must be finite and >= 0, got {value!r}")
