@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import re
 import sys
+import traceback
 from collections.abc import Sequence
 
 from mavtraj.errors import MavtrajError
@@ -35,6 +37,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a killed writer
+EXIT_INTERNAL_ERROR = 70  # EX_SOFTWARE (sysexits.h)
+
 _NUMBER_LIST = re.compile(r"^-[0-9.][0-9eE.+-]*(,[-+]?[0-9.][0-9eE.+-]*)*$")
 
 
@@ -44,6 +49,9 @@ def _join_negative_values(argv: Sequence[str]) -> list[str]:
     i = 0
     while i < len(argv):
         tok = argv[i]
+        if tok == "--":  # the end of the options: everything after it is positional, as given
+            out.extend(argv[i:])
+            break
         if (
             tok.startswith("--")
             and "=" not in tok
@@ -73,4 +81,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"mavtraj {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # `mavtraj plan --json | head`: the reader left. Silence the flush at exit too.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
+    except Exception as exc:  # a bug: one line for the user, the traceback with -vv
+        if args.verbose >= 2:
+            traceback.print_exc()
+        print(
+            f"mavtraj {args.command}: internal error ({type(exc).__name__}: {exc}); "
+            "run with -vv for the traceback and please report it",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL_ERROR
     return rc
