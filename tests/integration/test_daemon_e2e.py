@@ -24,6 +24,7 @@ from sitl_mocks import MockOptions, Px4Mock
 from tests.integration.daemon_support import PROFILE, daemon, request, write_config
 from tests.integration.test_fly_support import FINAL_POSITION_M, RMS_TRACKING_M, SPEEDUP
 
+# The keys `mavtraj fly --json` promises (DESIGN.md's contract); fly may add more.
 FLY_KEYS = {
     "status", "planned_duration_s", "actual_duration_s", "cost", "final_position_error_m",
     "final_velocity_error_m_s", "max_tracking_error_m", "rms_tracking_error_m",
@@ -59,7 +60,7 @@ def test_goto_arm_wait_json_reaches_the_goal_on_the_px4_mock(d, capsys):
             out = capsys.readouterr().out
             s = json.loads(out, parse_constant=lambda c: pytest.fail(f"non-strict JSON: {c}"))
             assert rc == 0, s
-            assert set(s) == FLY_KEYS
+            assert FLY_KEYS <= set(s), sorted(FLY_KEYS - set(s))
             assert s["status"] == "ok"
             assert s["final_position_error_m"] <= FINAL_POSITION_M
             assert s["rms_tracking_error_m"] <= RMS_TRACKING_M
