@@ -4,8 +4,8 @@ uploaded by MAVSDK download identically with pymavlink and vice versa.
 
 Wall clock (MAVSDK's own timeouts), mocks sped up; waits are bounded in wall time but the
 assertions are about positions and protocol contents, not about timing. ArduPilot is driven
-by MAVSDK only where MAVSDK works with ArduPilot (mission_raw, param); its flights are in
-the pymavlink tests (DESIGN.md: MAVSDK's action/telemetry against ArduPilot SITL fail).
+by MAVSDK's action, mission_raw and param plugins too (DESIGN.md: against real ArduPilot SITL
+MAVSDK's action/telemetry failed over tcpout; the classic flows are in the pymavlink tests).
 """
 
 from __future__ import annotations
@@ -123,6 +123,43 @@ def test_px4_action_flow_moves_the_vehicle(px4: Px4Mock) -> None:
         _wait(lambda: telemetry.flight_mode() == FlightMode.RETURN_TO_LAUNCH, 3.0, "RTL")
         t = px4.wait_until(lambda t: not t.armed, 60.0)
         assert t.landed and math.hypot(*t.position_ned_m[:2]) < 0.3
+    finally:
+        s.close()
+
+
+def test_copter_action_flow_moves_the_vehicle(copter: ArduPilotMock) -> None:
+    """MAVSDK's action plugin on the ArduPilot mock: arm, takeoff (GUIDED + NAV_TAKEOFF),
+    goto_location (DO_REPOSITION), set_current_speed (DO_CHANGE_SPEED), RTL to the ground.
+    (DESIGN.md: against real ArduCopter SITL MAVSDK-Python 4.1's telemetry stayed NaN and its
+    takeoff FAILED over tcpout; the mock serves what MAVSDK needs, so the flow is checked here.)"""
+    s = Sdk(copter)
+    try:
+        telemetry, action = s.plugin(Telemetry), s.plugin(Action)
+        _wait(lambda: copter.ready, 10.0, "EKF")
+        _wait(lambda: telemetry.health().is_local_position_ok, 10.0, "MAVSDK local position")
+        action.set_takeoff_altitude(5.0)
+        action.arm()
+        action.takeoff()
+        copter.wait_until(
+            lambda t: (
+                abs(t.position_ned_m[2] + 5.0) < 0.2 and math.hypot(*t.velocity_ned_m_s) < 0.2
+            ),
+            30.0,
+        )
+        assert copter.truth().mode == "GUIDED"
+        lat, lon = offset_deg(30.0, 0.0)
+        action.goto_location(lat, lon, HOME_ALT + 6.0, 0.0)
+        _wait(lambda: copter.truth().position_ned_m[0] > 8.0, 20.0, "the goto leg")
+        action.set_current_speed(2.0)
+        # WPNAV_ACCEL 2.5 m/s²: from ~6.5 m/s down to 2 takes ~8 m; at 22 m it cruises at 2 m/s
+        copter.wait_until(lambda t: t.position_ned_m[0] > 22.0, 30.0)
+        assert copter.truth().velocity_ned_m_s[0] == pytest.approx(2.0, abs=0.3)
+        t = copter.wait_until(lambda t: math.dist(t.position_ned_m, (30.0, 0.0, -6.0)) < 0.3, 60.0)
+        assert t.mode == "GUIDED"
+        action.return_to_launch()
+        _wait(lambda: telemetry.flight_mode() == FlightMode.RETURN_TO_LAUNCH, 5.0, "RTL")
+        t = copter.wait_until(lambda t: not t.armed, 120.0)
+        assert t.landed and math.hypot(*t.position_ned_m[:2]) < 0.5
     finally:
         s.close()
 
