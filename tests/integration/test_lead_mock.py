@@ -2,8 +2,8 @@
 3 s of a leg as it is flown, then fly the same leg with the setpoints fed that far ahead.
 
 A 10 m quintic in 2.5 s (9.2 m/s^2, the conformance "aggressive" move) saturates the mock's tilt
-and lags; a feasible 10 m / 4 s leg is tracked without lag on today's mock, and the identifier
-says so (lead 0). The mock's calibration to the real autopilots' lag is another piece of work.
+and lags; the calibrated mock (sitl_mocks.posctl_px4) lags on a feasible 10 m / 4 s leg too, as
+PX4 SIH does, and the identified lead lowers the error there as well.
 """
 
 from __future__ import annotations
@@ -97,11 +97,14 @@ def test_identified_lead_lowers_the_tracking_error_on_a_saturating_leg(  # type:
     assert again.lead_s == pytest.approx(est.lead_s, abs=0.05)
 
 
-def test_a_leg_the_mock_tracks_without_lag_identifies_no_lead(px4, mav_client) -> None:  # type: ignore[no-untyped-def]
+def test_a_feasible_leg_lags_like_px4_sih_and_the_lead_helps(px4, mav_client) -> None:  # type: ignore[no-untyped-def]
+    """The calibrated mock lags on a feasible 10 m / 4 s leg too, as PX4 SIH does (DESIGN.md:
+    0.39-0.47 s on every trajectory tried; the conformance smooth move best fits 0.50 s)."""
     client = mav_client(px4)
     _airborne(client, px4)
-    rms, ident = _leg(client, px4, 0.0, +1.0, 4.0, 0.0)
+    rms_unled, ident = _leg(client, px4, 0.0, +1.0, 4.0, 0.0)
     est = ident.estimate()
-    assert est.identified and est.lead_s is not None
-    assert est.lead_s < 0.03
-    assert rms < 0.1
+    assert est.identified and est.lead_s is not None, est.reason
+    assert 0.03 < est.lead_s < 0.8, est
+    rms_led, _ = _leg(client, px4, DIST_M, -1.0, 4.0, est.lead_s)
+    assert rms_led < 0.95 * rms_unled, (rms_unled, rms_led, est)
