@@ -17,6 +17,7 @@ from mavtraj.clock import Clock
 from mavtraj.setpoints import Setpoint
 
 if TYPE_CHECKING:
+    from mavtraj.link.mission import MissionItem
     from mavtraj.link.params import ParamReadResult
 
 __all__ = [
@@ -195,6 +196,15 @@ class AutopilotLink(ABC):
         from mavtraj.link.params import ParamReadResult
 
         return ParamReadResult(values={}, missing=tuple(dict.fromkeys(names)))
+
+    def download_mission(self, timeout_s: float | None = None) -> list[MissionItem]:
+        """Download the autopilot's stored mission (MAVLink mission protocol, type MISSION).
+
+        The default (a backend without a mission client) raises :class:`LinkError`.
+        """
+        from mavtraj.errors import LinkError
+
+        raise LinkError(f"{type(self).__name__} cannot download missions")
 
     def stop_setpoints(self) -> None:  # noqa: B027 - optional hook
         """Tell the backend that the stream ended on purpose (MAVSDK: stop its own resend)."""

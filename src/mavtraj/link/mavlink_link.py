@@ -44,6 +44,7 @@ from mavtraj.link.base import (
     PositionSample,
     VehicleState,
 )
+from mavtraj.link.mission import MISSION_MESSAGE_TYPES, MissionClient, MissionItem, Outgoing
 from mavtraj.link.params import PARAM_MESSAGE_TYPES, ParamClient, ParamEncoding, ParamReadResult
 from mavtraj.link.tlog import TlogWriter
 from mavtraj.setpoints import Setpoint, type_mask
@@ -309,6 +310,7 @@ class MavlinkLink(AutopilotLink):
         self._timesync_sent: deque[int] = deque(maxlen=8)
         self._positions: deque[PositionSample] = deque(maxlen=20000)
         self._param_client: ParamClient | None = None
+        self._mission_client: MissionClient | None = None
 
     # ------------------------------------------------------------------ transport
     @property
@@ -488,6 +490,11 @@ class MavlinkLink(AutopilotLink):
                 if self._param_client is not None:
                     self._param_client.handle(msg)  # takes only the client's own lock
                 return
+            if mtype in MISSION_MESSAGE_TYPES:
+                if self._mission_client is not None:
+                    self._mission_client.handle(msg)  # takes only the client's own lock
+                if mtype != "HOME_POSITION":
+                    return
             if mtype == "COMMAND_ACK":
                 self._acks[msg.command] = _Ack(msg.result, now)
                 self._cv.notify_all()
@@ -874,6 +881,47 @@ class MavlinkLink(AutopilotLink):
     def read_params(self, names: Iterable[str], timeout_s: float | None = None) -> ParamReadResult:
         """Read named parameters (pipelined, 3 tries of 0.75 s a name); missing ones are listed."""
         return self.param_client().read(names, timeout_s=timeout_s)
+
+    # ------------------------------------------------------------------ mission
+    def mission_client(self) -> MissionClient:
+        """The mission protocol client of this link (made on first use, after identify())."""
+        ident = self._ident
+        if ident is None:
+            raise LinkError("mission before the autopilot was identified")
+        if self._mission_client is None:
+
+            def send(out: Outgoing) -> None:
+                mav = self._conn.mav
+                sysid, compid = ident.system_id, ident.component_id
+                if out.kind == "REQUEST_LIST":
+                    msg = mav.mission_request_list_encode(sysid, compid, 0)
+                elif out.kind == "REQUEST_INT":
+                    msg = mav.mission_request_int_encode(sysid, compid, out.seq, 0)
+                elif out.kind == "REQUEST":
+                    msg = mav.mission_request_encode(sysid, compid, out.seq, 0)
+                else:
+                    msg = mav.mission_ack_encode(sysid, compid, out.result, 0)
+                self._send(msg)
+
+            def request_message(msg_id: int) -> None:
+                self._send(
+                    self._conn.mav.command_long_encode(
+                        ident.system_id, ident.component_id, M.MAV_CMD_REQUEST_MESSAGE, 0,
+                        msg_id, 0, 0, 0, 0, 0, 0,
+                    )
+                )  # fmt: skip
+
+            self._mission_client = MissionClient(
+                send,
+                request_message=request_message,
+                component_id=ident.component_id,
+                time_source=self._mono,
+            )
+        return self._mission_client
+
+    def download_mission(self, timeout_s: float | None = None) -> list[MissionItem]:
+        """Download the autopilot's stored mission (see :mod:`mavtraj.link.mission`)."""
+        return self.mission_client().download(timeout_s=timeout_s)
 
     # ------------------------------------------------------------------ setpoints
     def send_setpoint(self, sp: Setpoint) -> None:
