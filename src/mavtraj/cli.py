@@ -17,6 +17,7 @@ _SUBCOMMAND_MODULES = (
     "mavtraj.fly_cli",
     "mavtraj.daemon_cli",
     "mavtraj.replay_cli",
+    "mavtraj.mission_cli",
 )
 
 
