@@ -23,7 +23,13 @@ from typing import Any
 from mavtraj.cli_paths import check_output_path
 from mavtraj.errors import EngagementError, InvalidInputError, LinkError
 from mavtraj.link.mission import MissionItem
-from mavtraj.mission_route import MissionRefusedError, MissionRoute, mission_to_route, route_toml
+from mavtraj.mission_route import (
+    MissionRefusedError,
+    MissionRoute,
+    fetch_mission,
+    mission_to_route,
+    route_toml,
+)
 
 __all__ = ["add_parser", "run_download"]
 
@@ -78,9 +84,9 @@ def run_download(args: argparse.Namespace) -> int:
     try:
         link.connect()
         link.identify(timeout)
-        client = link.mission_client()
-        items = link.download_mission(timeout_s=timeout)
-        origin, home = client.wait_anchors(min(timeout, 10.0))
+        items, origin, home = fetch_mission(
+            link, timeout_s=timeout, anchors_timeout_s=min(timeout, 10.0)
+        )
         try:
             route = mission_to_route(
                 items, autopilot=args.autopilot, origin=origin, home=home, takeoff=args.takeoff

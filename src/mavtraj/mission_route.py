@@ -54,6 +54,7 @@ __all__ = [
     "MissionProblem",
     "MissionRefusedError",
     "MissionRoute",
+    "fetch_mission",
     "mission_to_route",
     "route_toml",
 ]
@@ -402,3 +403,18 @@ def route_toml(route: MissionRoute, start_ned_m: Sequence[float], name: str = "m
         if i in stops:
             out.append("stop = true")
     return "\n".join(out) + "\n"
+
+
+def fetch_mission(
+    link: Any, *, timeout_s: float = 20.0, anchors_timeout_s: float = 10.0
+) -> tuple[list[MissionItem], GeoPoint | None, GeoPoint | None]:
+    """(items, origin, home) from an identified link with a mission client
+    (:meth:`mavtraj.link.mavlink_link.MavlinkLink.mission_client`): the stored mission, then
+    GPS_GLOBAL_ORIGIN and HOME_POSITION (requested; None if they do not come within
+    ``anchors_timeout_s`` [s]). Feed them to :func:`mission_to_route`. Raises
+    :class:`~mavtraj.errors.LinkError` when the download fails.
+    """
+    items: list[MissionItem] = link.download_mission(timeout_s=timeout_s)
+    client = link.mission_client()
+    origin, home = client.wait_anchors(anchors_timeout_s)
+    return items, origin, home
