@@ -182,3 +182,33 @@ def test_mavsdk_mission_raw_upload_downloaded_converted_and_solved(kind: str) ->
         time.sleep(0.2)
         assert mock.mission.count() == len(uploaded)
         _download_and_check(mock, kind, uploaded)
+
+
+@pytest.mark.parametrize("kind", ["px4", "ardupilot"])
+def test_download_through_a_lossy_link(kind: str, mav_client) -> None:  # type: ignore[no-untyped-def]
+    """30 % of the messages lost each way (seeded): the retries still bring every item."""
+    from sitl_mocks.options import Faults
+
+    uploaded = _mission(kind)
+    with _mock(kind) as mock:
+        client = mav_client(mock)
+        client.heartbeat()
+        assert pymavlink_upload(client, uploaded) == 0
+        client.close()
+        mock._link.faults = Faults(loss_up=0.3, loss_down=0.3)  # the link from now on
+        link = MavlinkLink(_url(mock), AutopilotKind(kind))
+        try:
+            link.identify(20.0)
+            mc = link.mission_client()
+            items = mc.download(per_try_s=0.3, tries=30, timeout_s=60.0)
+            origin, home = mc.wait_anchors(30.0, retry_s=0.3)
+        finally:
+            link.close()
+        assert [
+            (it.seq, it.command, round(it.x * 1e7), round(it.y * 1e7), it.z) for it in items
+        ] == [(u["seq"], u["command"], u["x"], u["y"], pytest.approx(u["z"])) for u in uploaded]
+        assert mc.last_download is not None
+        assert mc.last_download.requests_sent > len(uploaded) + 1  # some were retried
+        assert mock._link.counters["rx_dropped"] > 0
+        route = mission_to_route(items, autopilot=kind, origin=origin, home=home)
+        assert route.seqs[-1] == uploaded[-1]["seq"]

@@ -195,3 +195,29 @@ def test_client_keeps_origin_and_home_and_ignores_bad_ones() -> None:
     assert h is not None and h.local_ned_m == (1.0, 2.0, 0.5) and h.alt_amsl_m == 488.5
     client.handle(M.MAVLink_gps_global_origin_message(950000000, 0, 0, 0))  # lat 95 deg
     assert client.origin() == o
+
+
+def test_wait_anchors_asks_again_until_answered() -> None:
+    asked: list[int] = []
+    client: MissionClient
+
+    def request(msg_id: int) -> None:
+        asked.append(msg_id)
+        if asked.count(msg_id) == 3:  # the first two requests are lost
+            msg = (
+                M.MAVLink_gps_global_origin_message(473977420, 85455940, 488000, 0)
+                if msg_id == M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN
+                else M.MAVLink_home_position_message(
+                    473977420, 85455940, 488000, 0, 0, 0, (1, 0, 0, 0), 0, 0, 0, 0
+                )
+            )
+            threading.Thread(target=client.handle, args=(msg,)).start()
+
+    client = MissionClient(lambda out: None, request_message=request)
+    origin, home = client.wait_anchors(5.0, retry_s=0.02)
+    assert origin is not None and home is not None
+    assert asked.count(M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN) == 3
+    assert asked.count(M.MAVLINK_MSG_ID_HOME_POSITION) == 3
+    # nothing answers: both None after the timeout, asked again each retry_s
+    silent = MissionClient(lambda out: None, request_message=lambda msg_id: None)
+    assert silent.wait_anchors(0.1, retry_s=0.02) == (None, None)

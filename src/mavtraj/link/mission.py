@@ -336,6 +336,8 @@ class MissionClient:
         self._origin: GeoPoint | None = None
         self._home: GeoPoint | None = None
         self._lock = threading.Lock()  # one download at a time
+        #: the last download's state machine (requests_sent, out_of_sequence, ...), or None
+        self.last_download: MissionDownload | None = None
 
     def handle(self, msg: Any) -> None:
         """Take one message of :data:`MISSION_MESSAGE_TYPES` (receive thread)."""
@@ -385,27 +387,36 @@ class MissionClient:
         with self._cv:
             return self._home
 
-    def wait_anchors(self, timeout_s: float) -> tuple[GeoPoint | None, GeoPoint | None]:
-        """(origin, home): asks for both (MAV_CMD_REQUEST_MESSAGE) and waits until both are
-        known or ``timeout_s`` passes; either may be None then."""
-        want = []
-        if self.origin() is None:
-            want.append(_M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
-        if self.home() is None:
-            want.append(_M.MAVLINK_MSG_ID_HOME_POSITION)
-        if self._request_message is not None:
-            for msg_id in want:
-                try:
-                    self._request_message(msg_id)
-                except LinkError as exc:
-                    log.info("request of message %d failed: %s", msg_id, exc)
+    def wait_anchors(
+        self, timeout_s: float, *, retry_s: float = 1.0
+    ) -> tuple[GeoPoint | None, GeoPoint | None]:
+        """(origin, home): asks for whichever is unknown (MAV_CMD_REQUEST_MESSAGE, again every
+        ``retry_s`` [s]) and waits until both are known or ``timeout_s`` [s] passes; either
+        may be None then (ArduPilot sends GPS_GLOBAL_ORIGIN once, when its EKF origin is set,
+        and answers the request; PX4 streams both slowly)."""
         deadline = self._now() + timeout_s
+        next_ask = self._now()
+        while True:
+            now = self._now()
+            with self._cv:
+                want = []
+                if self._origin is None:
+                    want.append(_M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
+                if self._home is None:
+                    want.append(_M.MAVLINK_MSG_ID_HOME_POSITION)
+            if not want or now >= deadline:
+                break
+            if self._request_message is not None and now >= next_ask:
+                next_ask = now + retry_s
+                for msg_id in want:
+                    try:
+                        self._request_message(msg_id)
+                    except LinkError as exc:
+                        log.info("request of message %d failed: %s", msg_id, exc)
+            with self._cv:
+                if self._origin is None or self._home is None:
+                    self._cv.wait(max(0.0, min(deadline - now, next_ask - now, 0.1)))
         with self._cv:
-            while self._origin is None or self._home is None:
-                remaining = deadline - self._now()
-                if remaining <= 0:
-                    break
-                self._cv.wait(min(remaining, 0.1))
             return self._origin, self._home
 
     def download(
@@ -418,6 +429,7 @@ class MissionClient:
         ``timeout_s`` [s] bounds the whole download and runs out.
         """
         dl = MissionDownload(per_try_s=per_try_s, tries=tries)
+        self.last_download = dl
         if timeout_s is not None and not (math.isfinite(timeout_s) and timeout_s > 0):
             raise InvalidInputError(f"timeout_s must be a finite number > 0 s, got {timeout_s!r}")
         with self._lock:
