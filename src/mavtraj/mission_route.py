@@ -32,8 +32,9 @@ HOME_POSITION, whose local x/y/z places home in the local frame. Altitudes AMSL 
 ellipsoid height for both the point and the origin, so the geoid offset cancels to well under
 a millimetre over a mission's extent.
 
-Every waypoint must be above home's altitude (a plan stays above the ground); a waypoint at or
-below it is refused with its seq named.
+Every waypoint must be above home's altitude (a plan stays above the ground; compared as
+altitudes, not as NED down, which curves away from the tangent plane by d²/2R, 0.5 m at
+2.5 km); a waypoint at or below it is refused with its seq named.
 """
 
 from __future__ import annotations
@@ -322,20 +323,25 @@ def mission_to_route(
             )
         if len(problems) > bad:
             continue
-        # position in local NED
+        # position in local NED, and height above home [m] (None when home is unknown):
+        # compared as altitudes, not NED down, which the earth's curvature bends away from
+        # the tangent plane (0.5 m at 2.5 km)
+        above_home: float | None = None
         if frame == _LOCAL_NED:
             ned = np.array([0.0 if no_position else it.x, 0.0 if no_position else it.y, it.z])
+            if home_ned is not None:
+                above_home = home_ned[2] - it.z
         else:
             alt = it.z + (home_alt if frame in _REL_FRAMES and home_alt is not None else 0.0)
+            if home_alt is not None:
+                above_home = alt - home_alt
             if no_position:
                 ned = np.array([0.0, 0.0, float(to_ned(geo.lat_deg, geo.lon_deg, alt)[2])])
             else:
                 ned = to_ned(it.x, it.y, alt)
-        if home_ned is not None and ned[2] >= home_ned[2]:
+        if above_home is not None and above_home <= 0.0:
             problems.append(
-                MissionProblem(
-                    it.seq, name, f"{home_ned[2] - ned[2]:.2f} m above home: not above the ground"
-                )
+                MissionProblem(it.seq, name, f"{above_home:.2f} m above home: not above the ground")
             )
             continue
         if is_takeoff:
