@@ -188,10 +188,10 @@ def test_route_file_round_trip_and_solve_through_the_waypoints() -> None:
 
 
 def test_ground_check_compares_altitudes_not_ned_down() -> None:
-    """2.5 km out, 0.5 m above home is above the ground although its NED down is > 0 (the
+    """2.5 km out, 0.4 m above home is above the ground although its NED down is > 0 (the
     tangent plane rises d²/2R = 0.49 m above the sphere there); 0.5 m below home is refused."""
     lat = LAT0 + 2500.0 / 111_200.0
-    r = mission_to_route([it(0, lat=lat, z=0.5, frame=3)], autopilot="px4", origin=ORIGIN,
+    r = mission_to_route([it(0, lat=lat, z=0.4, frame=3)], autopilot="px4", origin=ORIGIN,
                          home=GeoPoint(LAT0, LON0, ALT0, (0.0, 0.0, 0.0), 0.0))  # fmt: skip
     assert r.waypoints_ned_m[0, 2] > 0.0  # "below" the tangent plane through home
     with pytest.raises(MissionRefusedError, match=r"-0.50 m above home"):
