@@ -220,7 +220,8 @@ def mission_to_route(
     home_alt: float | None = home.alt_amsl_m if home is not None else None
     if autopilot == "ardupilot" and items:
         h = items[0]
-        if h.frame in _ABS_FRAMES and _finite(h.x, h.y, h.z) and abs(h.x) <= 90:
+        valid_home = _finite(h.x, h.y, h.z) and abs(h.x) <= 90.0 and abs(h.y) <= 180.0
+        if h.frame in _ABS_FRAMES and valid_home:
             if home_alt is None:
                 home_alt = h.z
             notes.append(
@@ -271,7 +272,8 @@ def mission_to_route(
             )
             continue
         p1, p2, p3, p4 = it.params
-        if not _finite(p1, p2, p3):
+        # NAV_TAKEOFF's params (pitch, -, -, yaw) are not used: NaN is fine there
+        if not is_takeoff and not _finite(p1, p2, p3):
             problems.append(
                 MissionProblem(it.seq, name, f"param1-3 must be finite, got {p1!r}, {p2!r}, {p3!r}")
             )

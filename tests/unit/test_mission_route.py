@@ -197,3 +197,12 @@ def test_ground_check_compares_altitudes_not_ned_down() -> None:
     with pytest.raises(MissionRefusedError, match=r"-0.50 m above home"):
         mission_to_route([it(0, lat=lat, z=-0.5, frame=3)], autopilot="px4", origin=ORIGIN,
                          home=GeoPoint(LAT0, LON0, ALT0, (0.0, 0.0, 0.0), 0.0))  # fmt: skip
+
+
+def test_takeoff_params_are_not_used_and_a_bad_ardupilot_home_is_named() -> None:
+    items = [it(0, TAKEOFF, lat=0.0, lon=0.0, z=5.0, p=(math.nan, math.nan, math.nan, math.nan))]
+    r = mission_to_route(items, autopilot="px4", origin=ORIGIN, home=HOME)
+    assert r.climb_from_start and r.waypoints_ned_m[0, 2] == pytest.approx(-5.5, abs=1e-6)
+    bad_home = [it(0, lon=200.0, z=ALT0, frame=0), it(1, lat=LAT0 + 1e-4)]
+    with pytest.raises(MissionRefusedError, match=r"item 0 .*should be home"):
+        mission_to_route(bad_home, autopilot="ardupilot", origin=ORIGIN, home=HOME)
