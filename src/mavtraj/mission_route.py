@@ -9,6 +9,8 @@ What is flown and how:
 
 * ``MAV_CMD_NAV_WAYPOINT``: a waypoint the route passes through. ``param1`` (hold [s]) > 0
   makes it a stop (velocity zero) with that hold recorded in :attr:`MissionRoute.hold_s`;
+  ``autocontinue`` 0 (common.xml: "autocontinue to next waypoint", 0 = do not) makes it a
+  stop too, with a note (ArduPilot reports 1 for every item).
   ``param2``/``param3`` (acceptance / pass radius) and ``param4`` (yaw) are not used (the
   route passes exactly through the point; yaw is not planned) and are listed in
   :attr:`MissionRoute.notes` when set.
@@ -367,6 +369,12 @@ def mission_to_route(
             if row not in stops:
                 stops.append(row)
             holds[row] = holds.get(row, 0.0) + hold
+        if it.autocontinue == 0 and not is_takeoff:
+            # the autopilot would not go on by itself (MISSION_ITEM.autocontinue 0; ArduPilot
+            # reports 1 everywhere): the route stops there, but does not wait
+            if row not in stops:
+                stops.append(row)
+            notes.append(f"item {it.seq}: autocontinue 0, flown as a stop (no wait)")
     if problems:
         raise MissionRefusedError(problems, len(items))
     if not pts:

@@ -206,3 +206,13 @@ def test_takeoff_params_are_not_used_and_a_bad_ardupilot_home_is_named() -> None
     bad_home = [it(0, lon=200.0, z=ALT0, frame=0), it(1, lat=LAT0 + 1e-4)]
     with pytest.raises(MissionRefusedError, match=r"item 0 .*should be home"):
         mission_to_route(bad_home, autopilot="ardupilot", origin=ORIGIN, home=HOME)
+
+
+def test_autocontinue_zero_is_a_stop_with_a_note() -> None:
+    items = [
+        MissionItem(0, 6, WP, 0, 0, (0, 0, 0, math.nan), LAT0 + 1e-4, LON0, 5.0),
+        it(1, lat=LAT0 + 2e-4),
+    ]
+    r = mission_to_route(items, autopilot="px4", origin=ORIGIN, home=HOME)
+    assert r.stop_at == (0,) and r.hold_s == {}
+    assert any("autocontinue 0" in n for n in r.notes)
