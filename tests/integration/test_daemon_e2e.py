@@ -60,7 +60,7 @@ def test_goto_arm_wait_json_reaches_the_goal_on_the_px4_mock(d, capsys):
             out = capsys.readouterr().out
             s = json.loads(out, parse_constant=lambda c: pytest.fail(f"non-strict JSON: {c}"))
             assert rc == 0, s
-            assert FLY_KEYS <= set(s), sorted(FLY_KEYS - set(s))
+            assert set(s) >= FLY_KEYS, sorted(FLY_KEYS - set(s))
             assert s["status"] == "ok"
             assert s["final_position_error_m"] <= FINAL_POSITION_M
             assert s["rms_tracking_error_m"] <= RMS_TRACKING_M
