@@ -349,6 +349,17 @@ class MavlinkLink(AutopilotLink):
                     self._conn.close()
                 self._conn = None
                 raise
+            # Sent frames are queued for the log just before they go on the wire (pymavlink's
+            # MAVLink.send packs, then calls file.write): recorded after the send, a reply that
+            # the receive thread logs at once could stand before its request in the log.
+            wire_write = self._conn.write
+            recorder = self._recorder
+
+            def write_and_record(buf: bytes) -> Any:
+                recorder.write(buf)
+                return wire_write(buf)
+
+            self._conn.write = write_and_record
         self._t_open = self._mono()
         for target, name in ((self._recv_loop, "recv"), (self._heartbeat_loop, "heartbeat")):
             th = threading.Thread(target=target, name=f"mavtraj-link-{name}", daemon=True)
@@ -384,9 +395,6 @@ class MavlinkLink(AutopilotLink):
             if trap is not None and trap.error is not None:
                 err, trap.error = trap.error, None
                 raise LinkError(f"send failed on {self._connection!r}: {err}") from err
-        recorder = self._recorder
-        if recorder is not None:  # queued: the writer thread does the I/O
-            recorder.write(msg.get_msgbuf())
 
     @property
     def thread_error(self) -> BaseException | None:
