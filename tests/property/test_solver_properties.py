@@ -21,6 +21,7 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
+from tests._reference.conditioning import root_uncertainty
 from tests._reference.mp_closed_form import cost_mp, solve_mp
 from tests._reference.solver_io import sample, states, vehicle
 
@@ -372,8 +373,19 @@ def test_solve_many_agrees_with_solve(
             wind=pb0["w"],
             dps=30,
         )
-        assert batch.cost[k] == pytest.approx(one.cost, rel=_cost_tolerance(pbk, ref))
-        assert batch.duration_s[k] == pytest.approx(one.duration_s, rel=1e-7 if free else 0)
+        # Widened only where float64 itself cannot do better: at high drag the computed H
+        # is noisy near the root (seen: kd = 18258.7, m = 1, Q ~ 9e4: H known to 2e-5 with
+        # J'' = 0.8, so tf only to 5e-6 relative, and J to ½ J'' dtf²); the noise is
+        # measured, not assumed (tests/_reference/conditioning.py).
+        rel_tf, abs_j = 0.0, 0.0
+        if free and aero is None:
+            ge = np.asarray(pb0["g"]) + one.drag_kg_s / pb0["m"] * np.asarray(pb0["w"])
+            c = 0.5 * pb0["m"] ** 2 * float(ge @ ge) + pb0["ci"]
+            rel_tf, abs_j = root_uncertainty(r[0], r[1], pb0["m"], one.drag_kg_s, c, one.duration_s)
+        assert batch.cost[k] == pytest.approx(one.cost, rel=_cost_tolerance(pbk, ref), abs=abs_j)
+        assert batch.duration_s[k] == pytest.approx(
+            one.duration_s, rel=max(1e-7, 2.0 * rel_tf) if free else 0
+        )
 
 
 @PROFILE

@@ -327,6 +327,9 @@ def _root_chunk(
         fp = (la * hha - ha * hla) / (hha - hla)
         fp = np.where((fp > la) & (fp < ha), fp, np.sqrt(la * ha))
         t_new = np.where(bad, fp, t_new)
+        # an exact root (H = 0) is kept as it is: the bracket's end t, not a step off it
+        # (_solve._newton_root returns t there too)
+        t_new = np.where(hv == 0.0, ta, t_new)
         done = (np.abs(t_new - ta) <= 1e-13 * ta) | (ha - la <= 1e-13 * ha) | (hv == 0.0)
         t[act], lo[act], hi[act], hlo[act], hhi[act] = t_new, la, ha, hla, hha
         act = act[~done]
