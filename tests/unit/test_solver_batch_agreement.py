@@ -50,15 +50,14 @@ def test_batch_keeps_an_exact_root_of_h(m: float, goal: tuple[float, float, floa
     assert one.cost == pytest.approx(8.0 * c * t_exact / 6.0, rel=1e-12)  # J = (4/3) c T
 
 
-def test_root_chunk_returns_its_guess_when_h_is_zero_there() -> None:
+def test_batch_newton_returns_its_guess_when_h_is_zero_there() -> None:
     # the unit of the fix: H(guess) + c == 0.0 exactly -> the guess comes back unchanged
     x0 = np.zeros((1, 6))
     xf = np.array([[0.001, 0.0, 0.0, 0.0, 0.0, 0.0]])
     g = np.array([(18.0 * 1e-6 / 2.0) ** 0.25])
     h = _batch._exact_v(x0, xf, 1.0, np.zeros(1), g)[1] + 2.0
     assert h[0] == 0.0  # the premise: an exact zero of the computed H
-    tf, ok = _batch._root_chunk(x0, xf, 1.0, 0.0, 2.0, g)
-    assert ok[0]
+    tf = _batch._newton_v(x0, xf, 1.0, 0.0, 2.0, g)
     assert tf[0] == g[0]
 
 
@@ -87,3 +86,24 @@ def test_high_drag_root_is_ill_conditioned_and_both_lie_within_it() -> None:
         j = float(cost_mp(*args, t, dps=50))
         assert j > j_one and j > j_batch
     assert math.isclose(j_one, j_batch, rel_tol=1e-13)
+
+
+def test_batch_finds_the_cheaper_of_two_minima_like_the_scalar() -> None:
+    # kd = 0, C_I = 0, g = -9.81 z, a fast start towards the goal: J*(tf) has two local
+    # minima (the drag-free quartic has three positive roots), the smaller one cheaper.
+    # The batch started its Newton search from that root (computed H + c there rounds to
+    # a tiny negative) by *doubling* until H changed sign, which jumped over the local
+    # maximum and converged to the other minimum: cost 45.939 at tf 3.615 instead of
+    # 45.320 at tf 1.006. It now runs the scalar search's own steps (Newton first).
+    m = 0.285216561646722
+    veh = Vehicle(mass_kg=m, drag_kg_s=0.0, time_weight=0.0, gravity_m_s2=(0.0, 0.0, -9.81))
+    x0 = [0.0, 0.0, 0.0, -22.264, -7.933, -12.03]
+    xf = [-9.049, -3.218, -4.559, -0.003, 0.051, -0.233]
+    batch = solve_many(np.array([x0]), np.array([xf]), veh)
+    one = _one(x0, xf, veh)
+    assert one.duration_s == pytest.approx(1.0064359757936, rel=1e-10)
+    assert batch.duration_s[0] == pytest.approx(one.duration_s, rel=1e-12)
+    assert batch.cost[0] == pytest.approx(one.cost, rel=1e-12)
+    # and it is the global one: the other local minimum costs more (mpmath)
+    args = (x0, xf, m, 0.0, 0.0, (0.0, 0.0, -9.81))
+    assert float(cost_mp(*args, 3.61467265395163, dps=40)) > one.cost * (1 + 1e-3)

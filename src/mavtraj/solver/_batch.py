@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mavtraj.errors import InvalidInputError
 from mavtraj.solver._kernel import C11, C12, G_SERIES_MAX_X
+from mavtraj.solver._solve import _MAX_STRETCH, _TF_RTOL
 from mavtraj.solver._trajectory import FloatArray
 from mavtraj.solver._types import BoundaryState, Vehicle
 
@@ -213,9 +213,11 @@ def _free_time_v(
 def _free_time_chunk(
     x0: FloatArray, xf: FloatArray, m: float, kd: float, c: float
 ) -> tuple[FloatArray, NDArrayBool]:
-    """Free-time optimum per row: Newton from the kd = 0 quartic's largest local minimum,
-    and also from its smaller one where J has two (see ``_solve._quartic_minima``); the
-    cheaper root wins."""
+    """Free-time optimum per row, the vectorised twin of the scalar search
+    (``_solve._best_exact_root`` from ``_solve._quartic_minima``'s seeds): Newton from the
+    kd = 0 quartic's largest local minimum, and also from its smaller one where J has two;
+    the cheaper root wins. Same seeds, same steps, same stopping rules as the scalar, so
+    both land on the same local minimum of J*(tf)."""
     dp = xf[:, :3] - x0[:, :3]
     a, b = x0[:, 3:], xf[:, 3:]
     s0 = np.einsum("ij,ij->i", dp, dp)
@@ -223,114 +225,134 @@ def _free_time_chunk(
     s2 = np.einsum("ij,ij->i", a, a) + np.einsum("ij,ij->i", a, b) + np.einsum("ij,ij->i", b, b)
     m2c = m * m / c
     qa, qb, qd = 2.0 * m2c * s2, 12.0 * m2c * s1, 18.0 * m2c * s0
-    g = np.maximum(np.maximum(np.sqrt(np.sqrt(qd)), np.sqrt(qa)), 1e-6)
-    tf, ok = _root_chunk(x0, xf, m, kd, c, g)
-    two = np.flatnonzero(_two_minima(qa, qb, qd) & ok)
+    r3, r1, has_two = _quartic_minima_v(qa, qb, qd)
+    tf = _newton_v(x0, xf, m, kd, c, r3)
+    ok = ~np.isnan(tf)
+    two = np.flatnonzero(has_two)
     if two.shape[0]:
-        r1 = _small_quartic_root(qa[two], qb[two], qd[two])
-        t1, ok1 = _root_chunk(x0[two], xf[two], m, kd, c, r1)
+        t1 = _newton_v(x0[two], xf[two], m, kd, c, r1[two])
+        t3 = tf[two]
+        ok1 = ~np.isnan(t1)
+        # as _best_exact_root: a distinct second root replaces the first if it is cheaper
+        # (or if the first search found none)
         kdv = np.full(two.shape[0], kd)
-        j_a = _exact_v(x0[two], xf[two], m, kdv, tf[two])[0] + c * tf[two]
-        j_b = _exact_v(x0[two], xf[two], m, kdv, t1)[0] + c * t1
-        better = ok1 & (j_b < j_a)
+        j_a = _exact_v(x0[two], xf[two], m, kdv, np.where(np.isnan(t3), 1.0, t3))[0] + c * t3
+        j_b = _exact_v(x0[two], xf[two], m, kdv, np.where(ok1, t1, 1.0))[0] + c * t1
+        distinct = np.abs(t1 - t3) > 1e-9 * t1
+        better = ok1 & (np.isnan(t3) | (distinct & (j_b < j_a)))
         tf[two[better]] = t1[better]
+        ok[two[better]] = True
     return tf, ok
 
 
-def _two_minima(a: FloatArray, b: FloatArray, d: FloatArray) -> NDArrayBool:
-    """Rows where t^4 - a t^2 + b t - d has three positive roots (J has two minima)."""
-    p = -0.5 * a
-    q = 0.25 * b
-    disc = -(4.0 * p**3 + 27.0 * q * q)
-    cand = (b > 0.0) & (a > 0.0) & (disc > 0.0)
-    out = np.zeros(a.shape, dtype=bool)
-    if not cand.any():
-        return out
-    pc, qc, ac, bc, dc = p[cand], q[cand], a[cand], b[cand], d[cand]
-    r = 2.0 * np.sqrt(-pc / 3.0)
-    phi = np.arccos(np.clip((3.0 * qc / (2.0 * pc)) * np.sqrt(-3.0 / pc), -1.0, 1.0))
-    t_max = r * np.cos(phi / 3.0 - 2.0 * np.pi / 3.0)  # middle critical point
-    t_min = r * np.cos(phi / 3.0)  # largest critical point
-    f_max = (t_max**2 - ac) * t_max**2 + bc * t_max - dc
-    f_min = (t_min**2 - ac) * t_min**2 + bc * t_min - dc
-    out[np.flatnonzero(cand)] = (t_max > 0.0) & (f_max > 0.0) & (f_min < 0.0)
-    return out
-
-
-def _small_quartic_root(a: FloatArray, b: FloatArray, d: FloatArray) -> FloatArray:
-    """The smallest positive root of t^4 - a t^2 + b t - d where there are three (bisection
-    below the local maximum of the quartic)."""
-    p, q = -0.5 * a, 0.25 * b
-    r = 2.0 * np.sqrt(-p / 3.0)
-    phi = np.arccos(np.clip((3.0 * q / (2.0 * p)) * np.sqrt(-3.0 / p), -1.0, 1.0))
-    hi = r * np.cos(phi / 3.0 - 2.0 * np.pi / 3.0)
-    lo = np.zeros_like(hi)
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        f = (mid**2 - a) * mid**2 + b * mid - d
-        pos = f > 0.0
-        hi = np.where(pos, mid, hi)
-        lo = np.where(pos, lo, mid)
-    out: FloatArray = 0.5 * (lo + hi)
-    return out
-
-
-def _root_chunk(
-    x0: FloatArray, xf: FloatArray, m: float, kd: float, c: float, g: FloatArray
-) -> tuple[FloatArray, NDArrayBool]:
-    """A root of dJ/dtf = 0 per row, from the guesses ``g``: bracket by doubling/halving,
-    then safeguarded Newton."""
-    n = x0.shape[0]
-    kdv = np.full(n, kd)
-
-    def h(t: FloatArray, rows: Any = slice(None)) -> FloatArray:
-        return _exact_v(x0[rows], xf[rows], m, kdv[rows], t)[1] + c
-
-    lo = g.copy()
-    hi = g.copy()
-    hg = h(g)
-    hlo = hg.copy()
-    hhi = hg.copy()
-    for _ in range(80):
-        up = hhi < 0.0
-        dn = hlo >= 0.0
-        if not (up.any() or dn.any()):
-            break
-        if up.any():
-            lo[up], hlo[up] = hi[up], hhi[up]
-            hi[up] *= 2.0
-            hhi[up] = h(hi[up], up)
-        if dn.any():
-            hi[dn], hhi[dn] = lo[dn], hlo[dn]
-            lo[dn] *= 0.5
-            hlo[dn] = h(lo[dn], dn)
-    ok = (hlo < 0.0) & (hhi >= 0.0)
-    # Newton's method with the analytic dH/dtf, safeguarded by the bracket: a step that
-    # leaves it (or meets a non-positive slope) becomes a false-position step on the bracket
-    # (a bisection in log t if that fails too). Only unconverged rows are evaluated.
-    t = np.where(hg < 0.0, lo, hi)
-    act = np.flatnonzero(ok)
+def _quartic_bracketed_v(
+    a: FloatArray, b: FloatArray, d: FloatArray, lo: FloatArray, hi: FloatArray
+) -> FloatArray:
+    """``_solve._quartic_bracketed`` per row (same steps and stopping rule)."""
+    lo, hi = lo.copy(), hi.copy()
+    t = hi.copy()
+    out = t.copy()
+    act = np.arange(a.shape[0])
     for _ in range(100):
         if act.shape[0] == 0:
             break
-        ta, la, ha = t[act], lo[act], hi[act]
+        ta, la, ha, aa, ba, da = t[act], lo[act], hi[act], a[act], b[act], d[act]
+        t2 = ta * ta
+        f = (t2 - aa) * t2 + ba * ta - da
+        pos = f > 0.0
+        ha = np.where(pos, ta, ha)
+        la = np.where(pos, la, ta)
+        df = (4.0 * t2 - 2.0 * aa) * ta + ba
+        mid = 0.5 * (la + ha)
+        t_new = np.where(df != 0.0, ta - f / np.where(df != 0.0, df, 1.0), mid)
+        t_new = np.where((la < t_new) & (t_new < ha), t_new, mid)
+        done = (np.abs(t_new - ta) <= 1e-10 * t_new) | (ha - la <= 1e-12 * ha)
+        t[act], lo[act], hi[act] = t_new, la, ha
+        out[act] = t_new
+        act = act[~done]
+    return out
+
+
+def _quartic_minima_v(
+    a: FloatArray, b: FloatArray, d: FloatArray
+) -> tuple[FloatArray, FloatArray, NDArrayBool]:
+    """``_solve._quartic_minima`` per row: (largest minimum r3, smaller one r1 (NaN where
+    none), rows with two)."""
+    n = a.shape[0]
+    hi = 2.0 * np.maximum(
+        np.maximum(np.sqrt(a), np.abs(b) ** (1.0 / 3.0)), np.sqrt(np.sqrt(d / 2.0))
+    )
+    hi = hi + 1e-300
+    big = ~(hi**2 < 1e150)  # f would overflow (a vanishing C_I and g): any large seed will do
+    r3 = np.where(np.isfinite(hi), hi, 1e75)
+    fine = np.flatnonzero(~big)
+    r3[fine] = _quartic_bracketed_v(a[fine], b[fine], d[fine], np.zeros(fine.shape[0]), hi[fine])
+    r1 = np.full(n, np.nan)
+    two = np.zeros(n, dtype=bool)
+    cand = np.flatnonzero(~big & (b > 0.0) & (a > 0.0))
+    if cand.shape[0] == 0:
+        return r3, r1, two
+    ac, bc, dc = a[cand], b[cand], d[cand]
+    p, q = -0.5 * ac, 0.25 * bc
+    disc = -(4.0 * p * p * p + 27.0 * q * q)
+    keep = disc > 0.0
+    cand, ac, bc, dc, p, q = cand[keep], ac[keep], bc[keep], dc[keep], p[keep], q[keep]
+    r = 2.0 * np.sqrt(-p / 3.0)
+    phi = np.arccos(np.clip((3.0 * q / (2.0 * p)) * np.sqrt(-3.0 / p), -1.0, 1.0))
+    crit = np.sort(
+        np.stack([r * np.cos(phi / 3.0 - 2.0 * np.pi * k / 3.0) for k in range(3)]), axis=0
+    )
+    t_max, t_min = crit[1], crit[2]
+    f_max = (t_max * t_max - ac) * t_max * t_max + bc * t_max - dc
+    f_min = (t_min * t_min - ac) * t_min * t_min + bc * t_min - dc
+    sel = (t_max > 0.0) & (f_max > 0.0) & (f_min < 0.0)
+    rows = cand[sel]
+    if rows.shape[0]:
+        r1[rows] = _quartic_bracketed_v(
+            ac[sel], bc[sel], dc[sel], np.zeros(rows.shape[0]), t_max[sel]
+        )
+        two[rows] = True
+    return r3, r1, two
+
+
+def _newton_v(
+    x0: FloatArray, xf: FloatArray, m: float, kd: float, c: float, guess: FloatArray
+) -> FloatArray:
+    """``_solve._newton_root`` on H + c per row (NaN: no root): Newton's method from
+    ``guess`` with the analytic dH/dtf, safeguarded by a bracket (the geometric middle when
+    a step leaves it), doubling/halving while there is none. Only unconverged rows are
+    evaluated."""
+    n = x0.shape[0]
+    kdv = np.full(n, kd)
+    t = guess.copy()
+    lo = np.full(n, np.nan)
+    hi = np.full(n, np.nan)
+    out = np.full(n, np.nan)
+    act = np.flatnonzero(np.isfinite(guess) & (guess > 0.0))
+    for _ in range(200):
+        if act.shape[0] == 0:
+            break
+        ta, ga = t[act], guess[act]
         _, hv, dhv = _exact_v(x0[act], xf[act], m, kdv[act], ta, derivative=True)
         assert dhv is not None
         hv = hv + c
+        zero = hv == 0.0
         neg = hv < 0.0
-        la = np.where(neg, ta, la)
-        ha = np.where(neg, ha, ta)
-        hla = np.where(neg, hv, hlo[act])
-        hha = np.where(neg, hhi[act], hv)
-        t_new = ta - hv / dhv
-        bad = ~((t_new > la) & (t_new < ha) & (dhv > 0.0))
-        fp = (la * hha - ha * hla) / (hha - hla)
-        fp = np.where((fp > la) & (fp < ha), fp, np.sqrt(la * ha))
-        t_new = np.where(bad, fp, t_new)
-        # an exact root (H = 0) is kept as it is: the bracket's end t, not a step off it
-        # (_solve._newton_root returns t there too)
-        t_new = np.where(hv == 0.0, ta, t_new)
-        done = (np.abs(t_new - ta) <= 1e-13 * ta) | (ha - la <= 1e-13 * ha) | (hv == 0.0)
-        t[act], lo[act], hi[act], hlo[act], hhi[act] = t_new, la, ha, hla, hha
-        act = act[~done]
-    return t, ok
+        la, ha = lo[act], hi[act]
+        la = np.where(neg, np.where(np.isnan(la), ta, np.maximum(la, ta)), la)
+        ha = np.where(neg, ha, np.where(np.isnan(ha), ta, np.minimum(ha, ta)))
+        have = ~np.isnan(la) & ~np.isnan(ha)
+        narrow = have & (ha - la <= _TF_RTOL * la)
+        t_new = np.where(dhv > 0.0, ta - hv / np.where(dhv > 0.0, dhv, 1.0), np.nan)
+        t_new = np.where(have & ~((la < t_new) & (t_new < ha)), np.sqrt(la * ha), t_new)
+        jump = ~have & ~((0.25 * ta < t_new) & (t_new < 4.0 * ta))
+        t_step = np.where(neg, 2.0 * ta, 0.5 * ta)
+        t_new = np.where(jump, t_step, t_new)
+        give_up = jump & ((t_step > ga * _MAX_STRETCH) | (t_step < ga / _MAX_STRETCH))
+        conv = np.abs(t_new - ta) <= _TF_RTOL * ta
+        res = np.where(zero, ta, np.where(narrow, 0.5 * (la + ha), t_new))
+        fin = zero | narrow | give_up | conv
+        out[act[fin]] = np.where(give_up & ~zero & ~narrow, np.nan, res)[fin]
+        t[act], lo[act], hi[act] = t_new, la, ha
+        act = act[~fin]
+    return out
