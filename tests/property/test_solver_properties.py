@@ -355,6 +355,12 @@ def test_solve_many_agrees_with_solve(
     for k, r in enumerate(rows):
         st_, gl = states(r[0], r[1])
         one = solve(st_, gl, veh, duration_s=None if free else r[2], method="exact")
+        if one.status == "infeasible" or not batch.converged[k]:
+            # both or neither: e.g. a vanishing C_I (1.7e-278) without gravity puts the
+            # optimum beyond float range (tf ~ C_I^(-1/4)); then both report no solution
+            assert one.status == "infeasible" and not batch.converged[k], (one, batch)
+            assert math.isnan(batch.cost[k]) and math.isnan(batch.duration_s[k])
+            continue
         # Same maths, different vectorisation: costs to 1e-12, or to J's own float64
         # conditioning where its terms cancel (seen: a drag-supported 3 mm descent at
         # Q = 4e7, J = 2.7e-4 out of terms ~1e4). Free durations to the reference file's

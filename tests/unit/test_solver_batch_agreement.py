@@ -107,3 +107,19 @@ def test_batch_finds_the_cheaper_of_two_minima_like_the_scalar() -> None:
     # and it is the global one: the other local minimum costs more (mpmath)
     args = (x0, xf, m, 0.0, 0.0, (0.0, 0.0, -9.81))
     assert float(cost_mp(*args, 3.61467265395163, dps=40)) > one.cost * (1 + 1e-3)
+
+
+def test_both_report_no_solution_when_the_optimum_is_beyond_float_range() -> None:
+    # found by the property test: C_I = 1.65e-278, no gravity, no drag: tf ~ C_I^(-1/4)
+    veh = Vehicle(
+        mass_kg=1.0,
+        drag_kg_s=0.0,
+        time_weight=1.6546962481188286e-278,
+        gravity_m_s2=(0.0, 0.0, 0.0),
+    )
+    x0, xf = [0.0] * 6, [0.0, 0.0, 0.0, 0.0, 0.0, 0.001]
+    batch = solve_many(np.array([x0]), np.array([xf]), veh)
+    one = _one(x0, xf, veh)
+    assert one.status == "infeasible" and one.message
+    assert not batch.converged[0]
+    assert math.isnan(batch.duration_s[0]) and math.isnan(batch.cost[0])
