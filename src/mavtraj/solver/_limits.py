@@ -253,6 +253,11 @@ def search_excess_argmax(
                 if b > e:
                     e, which = b, name
                 continue
+            if e > 0.0 and _bound_excess(trajectory, name, lim * (1.0 + e)) < 0.0:
+                # already infeasible by an exact excess e, and this limit's upper bound is
+                # below lim (1 + e): its exact excess cannot exceed e (the max, and so
+                # every value and sign, is unchanged; its exact peak is not needed)
+                continue
         x = getattr(trajectory, PEAK_METHODS[name])()[0] / lim - 1.0 - RESPECT_RTOL
         if x > e:
             e, which = x, name

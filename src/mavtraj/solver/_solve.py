@@ -1350,6 +1350,7 @@ def _infeasible_why(
 #: in practice, but a short, partly ballistic one can need less thrust).
 _SCAN_RATIO = 2.0**0.125
 _MAX_SHRINK = 2.0**20
+_LOG_HALF = math.log(0.5)
 
 
 def _kinematic_bounds(
@@ -1485,6 +1486,14 @@ def _cheapest_feasible(
         excesses[t] = e
         return e
 
+    def flat_ex(t: float) -> float:
+        # The excess through a monotone map with the same zero: peak / limit - 1 = e ->
+        # log(1 + e). Peaks scale like powers of the duration (speed ~ 1/t, acceleration
+        # ~ 1/t^2), so this is nearly linear in t and Brent's interpolation steps land in
+        # fewer evaluations; the root (and every sign) is that of the excess itself.
+        e = ex(t)
+        return math.log1p(e) if e > -0.5 else _LOG_HALF + 2.0 * (e + 0.5)
+
     def cost(t: float) -> float:
         return float(planned(t)[1])
 
@@ -1531,7 +1540,9 @@ def _cheapest_feasible(
                     tm = float(brentq(gap, lo3, hi3, xtol=1e-12 * lo3, rtol=1e-12))
                 if ex(tm) <= 0.0:
                     for a_, b_ in ((lo3, tm), (tm, hi3)):
-                        r = brentq(ex, a_, b_, xtol=_TF_RTOL * a_, rtol=4 * np.finfo(float).eps)
+                        r = brentq(
+                            flat_ex, a_, b_, xtol=_TF_RTOL * a_, rtol=4 * np.finfo(float).eps
+                        )
                         k = 0
                         while ex(r) > 0.0 and k < 8:  # onto the feasible side, towards tm
                             r = r + (tm - r) * 4.0**k * 4.0 * _TF_RTOL
@@ -1541,7 +1552,7 @@ def _cheapest_feasible(
             if ex(t) <= 0.0:
                 if ex(prev) > 0.0:
                     lo, hi = (prev, t) if prev < t else (t, prev)
-                    b = brentq(ex, lo, hi, xtol=_TF_RTOL * lo, rtol=4 * np.finfo(float).eps)
+                    b = brentq(flat_ex, lo, hi, xtol=_TF_RTOL * lo, rtol=4 * np.finfo(float).eps)
                     # keep the feasible side of the boundary: the excess can be noisy at
                     # the 1e-12 level there, so step into the feasible run until it holds
                     # (t itself, a grid point, is known to be feasible)

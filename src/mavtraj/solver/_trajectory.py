@@ -609,10 +609,57 @@ class Trajectory:
         return cands
 
     def _vertical_speed_peak(self, axis: FloatArray, up: FloatArray) -> tuple[float, float]:
+        if self._alpha * self.duration_s < 20.0:
+            got = self._vertical_speed_peak_closed(float(axis @ up))
+            if got is not None:
+                return got
         tc = np.array(self._vertical_speed_candidates(up))
         w = self._eval(tc, self.coefficients)[:, _V] @ axis
         k = int(np.argmax(w))
         return float(w[k]), float(tc[k])
+
+    def _vertical_speed_peak_closed(self, sign: float) -> tuple[float, float] | None:
+        """The exact plan's peak of sign * v.up in plain floats, without its coefficients.
+
+        As in :meth:`_speed_upper_bounds`: a(t) = a0 s(tf - t) + a1 s(t), s(x) =
+        sinh(alpha x)/sinh(Q), so v(t) = v0 + a0 I1(t) + a1 I2(t) (I1, I2 in closed form,
+        see :func:`_tangent_polygon`), and a.up = A s(tf - t) + B s(t) vanishes at most once,
+        where tanh(alpha t) = A sinh(Q) / (A cosh(Q) - B) (t = A tf / (A - B) at kd = 0),
+        which needs A and B of opposite signs. Used for Q < 20 (no overflow); None for
+        plans without end accelerations from their multipliers (long-haul).
+        """
+        ends = self._builder_accel_ends()
+        if ends is None:
+            return None
+        a0, a1 = ends
+        ux, uy, uz = self._up_floats("vertical speed")
+        av = a0[0] * ux + a0[1] * uy + a0[2] * uz
+        bv = a1[0] * ux + a1[1] * uy + a1[2] * uz
+        v0 = self.start.velocity_m_s
+        w0 = v0[0] * ux + v0[1] * uy + v0[2] * uz
+        tf, alpha = self.duration_s, self._alpha
+        q = alpha * tf
+        f2q = _f1(2.0 * q)
+
+        def w_at(t: float) -> float:
+            i1 = (2.0 * tf - t) * t / (2.0 * tf) * _f1(alpha * (2.0 * tf - t)) * _f1(alpha * t)
+            i2 = math.exp(alpha * t - q) * t * t / (2.0 * tf) * _f1(alpha * t) ** 2
+            return sign * (w0 + (av * i1 + bv * i2) / f2q)
+
+        best = (sign * w0, 0.0)
+        w1 = w_at(tf)
+        if w1 > best[0]:
+            best = (w1, tf)
+        if (av > 0.0 > bv) or (av < 0.0 < bv):
+            if q == 0.0:
+                t = av * tf / (av - bv)
+            else:
+                t = math.atanh(av * math.sinh(q) / (av * math.cosh(q) - bv)) / alpha
+            if 0.0 < t < tf:
+                w = w_at(t)
+                if w > best[0]:
+                    best = (w, t)
+        return best
 
     @_cached
     def max_climb_speed(self) -> tuple[float, float]:
@@ -641,6 +688,11 @@ class Trajectory:
 
 #: Tangent points of the speed-bound polygon (see Trajectory.speed_upper_bounds).
 _BOUND_POINTS = 4
+
+
+def _f1(x: float) -> float:
+    """(1 - exp(-x)) / x, 1 at x = 0."""
+    return -math.expm1(-x) / x if x != 0.0 else 1.0
 
 
 def _tangent_polygon(alpha: float, tf: float) -> list[tuple[float, float]]:
