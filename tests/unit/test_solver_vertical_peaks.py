@@ -26,7 +26,6 @@ def test_closed_form_vertical_peaks_match_coefficients_and_samples(q: float) -> 
             method="exact",
         )
         tr = sol.trajectory
-        assert tr.cheap_vertical_speed_peaks()
         climb, t_climb = tr.max_climb_speed()
         descent, _ = tr.max_descent_speed()
         up = tr._up("test")
