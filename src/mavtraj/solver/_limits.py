@@ -247,10 +247,7 @@ def search_excess_argmax(
     """
     e, which = -math.inf, ""
     for name, lim in items:
-        if name in SPEED_LIMITS and not (
-            name in _VERTICAL_SPEEDS and trajectory.cheap_vertical_speed_peaks()
-        ):
-            # (an exact plan's climb / descent peak is a closed form, as cheap as a bound)
+        if name in SPEED_LIMITS:
             b = _bound_excess(trajectory, name, lim)
             if b < 0.0:
                 if b > e:
@@ -265,9 +262,6 @@ def search_excess_argmax(
         if x > e:
             e, which = x, name
     return e, which
-
-
-_VERTICAL_SPEEDS = frozenset({"max_climb_speed_m_s", "max_descent_speed_m_s"})
 
 
 def _bound_excess(trajectory: Trajectory, name: str, lim: float) -> float:

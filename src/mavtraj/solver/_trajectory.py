@@ -608,11 +608,6 @@ class Trajectory:
             cands.append(float(brentq(s, 0.0, tf, xtol=1e-14 * max(tf, 1.0), rtol=8.9e-16)))
         return cands
 
-    def cheap_vertical_speed_peaks(self) -> bool:
-        """Whether the climb / descent peaks are closed forms in plain floats (an exact plan
-        at Q < 20): then a limit search needs no cheaper bound for them."""
-        return self._alpha * self.duration_s < 20.0 and self._builder_accel_ends() is not None
-
     def _vertical_speed_peak(self, axis: FloatArray, up: FloatArray) -> tuple[float, float]:
         if self._alpha * self.duration_s < 20.0:
             got = self._vertical_speed_peak_closed(float(axis @ up))
