@@ -123,7 +123,8 @@ def solve_many(
         starts, goals: (N, 6) arrays, position then velocity, in the vehicle's frame.
         vehicle: shared by all rows.
         duration_s: (N,) fixed durations [s], or None for the optimal free final time
-            (the root of dJ/dtf = 0, found by a vectorised safeguarded secant iteration).
+            (the root of dJ/dtf = 0: the scalar search's seeds and safeguarded Newton
+            iteration, vectorised, so the same local minimum of J*(tf) wins).
     """
     x0 = _as_states("starts", starts)
     xf = _as_states("goals", goals)
