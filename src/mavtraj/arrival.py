@@ -17,7 +17,8 @@ time order (NED, or any frame the goal is given in; [s], [m], [m/s]) and read it
 * Arrival is declared at the first sample with ``t >= planned_arrival_s`` whose run has lasted
   ``settle_s`` (a vehicle that settles early arrives when the plan ends). For a goal *velocity*
   faster than ``speed_m_s`` (a fly-through goal) the vehicle cannot stay inside a fixed radius,
-  so the first inside sample at or after ``planned_arrival_s - settle_s`` arrives (no settle).
+  so the first inside sample at or after ``planned_arrival_s`` arrives (no settle; its error is
+  the error at the planned arrival, not the first brush of the radius on the way in).
 * ``not_arrived`` once a sample is later than ``planned_arrival_s + timeout_s`` without arrival.
 
 Results: ``arrival_position_error_m`` is |p - goal_p| at the sample that declared arrival (for
@@ -178,7 +179,7 @@ class ArrivalDetector:
             self._run_start = t_s
         if self._run_start is not None:
             if self.fly_through:
-                ready = t_s >= self.planned_arrival_s - cfg.settle_s
+                ready = t_s >= self.planned_arrival_s
             else:
                 ready = t_s >= self.planned_arrival_s and t_s - self._run_start >= cfg.settle_s
             if ready:

@@ -36,7 +36,9 @@ the lean limit is PSC_ANGLE_MAX, or ANGLE_MAX when that is 0
 * tilt <- PSC_ANGLE_MAX (deg) or ANGLE_MAX (cdeg) x 0.8: lean authority left for disturbances
   and lag correction (the aggressive move saturated at 29.7 of 30 deg).
 * jerk <- PSC_JERK_XY / PSC_JERK_Z (m/s^3) x 0.8: the shaper's jerk limit (not a solver limit
-  yet; reported for the engine).
+  yet; reported for the engine). It also bounds the accelerations: PSC_JERK_XY (PSC_JERK_Z) x
+  JERK_RAMP_S (0.3 s) x 0.8, since the optimum starts and ends with an acceleration step that
+  the shaper ramps at its jerk limit (stock: 1.2 m/s^2, below 0.8 x WPNAV_ACCEL = 2.0).
 
 PX4 offboard. The trajectory setpoint goes to the multicopter position controller
 (``src/modules/mc_pos_control``) unsmoothed: velocity is clipped to MPC_XY_VEL_MAX and
@@ -85,15 +87,15 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-# The intended keyword names of mavtraj.solver.solve for each limit (to be aligned with the
-# solver's new limits at merge); jerk is not a solver limit.
+# PlanningLimits field -> mavtraj.solver.Limits field (the profile's [limits] keys keep their
+# shorter ``accel`` names); jerk is not a solver limit.
 SOLVER_KWARGS: dict[str, str] = {
     "max_horizontal_speed_m_s": "max_horizontal_speed_m_s",
     "max_climb_speed_m_s": "max_climb_speed_m_s",
     "max_descent_speed_m_s": "max_descent_speed_m_s",
-    "max_horizontal_accel_m_s2": "max_horizontal_accel_m_s2",
-    "max_up_accel_m_s2": "max_up_accel_m_s2",
-    "max_down_accel_m_s2": "max_down_accel_m_s2",
+    "max_horizontal_accel_m_s2": "max_horizontal_acceleration_m_s2",
+    "max_up_accel_m_s2": "max_up_acceleration_m_s2",
+    "max_down_accel_m_s2": "max_down_acceleration_m_s2",
     "max_tilt_deg": "max_tilt_deg",
     "max_speed_m_s": "max_speed_m_s",
     "max_thrust_n": "max_thrust_n",
@@ -133,19 +135,35 @@ class PlanningLimits:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
     def as_solver_kwargs(self) -> dict[str, float]:
-        """Keyword arguments for ``mavtraj.solver.solve`` (only the limits that are set).
-
-        Names (to be aligned with the solver at merge): max_horizontal_speed_m_s,
-        max_climb_speed_m_s, max_descent_speed_m_s, max_horizontal_accel_m_s2,
-        max_up_accel_m_s2, max_down_accel_m_s2, max_tilt_deg, max_speed_m_s, max_thrust_n.
-        The jerk limits are not solver arguments.
-        """
+        """The set limits as :class:`mavtraj.solver.Limits` field names (``max_*_accel_m_s2``
+        -> ``max_*_acceleration_m_s2``). The jerk limits are not solver limits."""
         out: dict[str, float] = {}
         for name, kw in SOLVER_KWARGS.items():
             v = getattr(self, name)
             if v is not None:
                 out[kw] = v
         return out
+
+
+    def to_solver_limits(self) -> Any:
+        """A :class:`mavtraj.solver.Limits` for ``solve(..., limits=...)``."""
+        from mavtraj.solver import Limits
+
+        return Limits(**self.as_solver_kwargs())
+
+    def scaled_accelerations(self, factor: float) -> PlanningLimits:
+        """These limits with the accelerations and tan(tilt) scaled by ``factor`` in (0, 1]
+        (a replan within the envelope the vehicle actually achieved)."""
+        if not (math.isfinite(factor) and 0 < factor <= 1):
+            raise InvalidInputError(f"acceleration factor must be in (0, 1], got {factor!r}")
+        out: dict[str, float | None] = {}
+        for name in ("max_horizontal_accel_m_s2", "max_up_accel_m_s2", "max_down_accel_m_s2"):
+            v = getattr(self, name)
+            out[name] = None if v is None else v * factor
+        if self.max_tilt_deg is not None:
+            t = math.tan(math.radians(self.max_tilt_deg)) * factor
+            out["max_tilt_deg"] = math.degrees(math.atan(t))
+        return replace(self, **out)
 
 
 LIMIT_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(PlanningLimits))
@@ -162,6 +180,11 @@ class ParamMapping:
     overrides: str | None = None  # when positive, replaces this other parameter's value
 
 
+# [s] ArduCopter: how fast the shaper must be able to ramp a plan's acceleration step. On the
+# calibrated ArduCopter mock a 2 m hop planned at 0.8 x WPNAV_ACCEL (2.0 m/s^2) overshot and
+# settled 0.37 m short for 0.8 s; at 1.5 m/s^2 it ended 0.04-0.10 m off (PSC_JERK_XY 5 m/s^3).
+JERK_RAMP_S = 0.3
+
 ARDUCOPTER_MAP: tuple[ParamMapping, ...] = (
     ParamMapping("WPNAV_SPEED", "max_horizontal_speed_m_s", 0.01, 0.9),
     ParamMapping("WPNAV_SPEED_UP", "max_climb_speed_m_s", 0.01, 0.9),
@@ -173,6 +196,12 @@ ARDUCOPTER_MAP: tuple[ParamMapping, ...] = (
     ParamMapping("PSC_ANGLE_MAX", "max_tilt_deg", 1.0, 0.8, overrides="ANGLE_MAX"),
     ParamMapping("PSC_JERK_XY", "max_horizontal_jerk_m_s3", 1.0, 0.8),
     ParamMapping("PSC_JERK_Z", "max_vertical_jerk_m_s3", 1.0, 0.8),
+    # The shaper's jerk limit as an acceleration limit (the solver has no jerk limit): the
+    # optimum starts and ends with an acceleration step, which the shaper ramps at PSC_JERK_XY;
+    # followed within JERK_RAMP_S only below PSC_JERK_XY x JERK_RAMP_S (see below).
+    ParamMapping("PSC_JERK_XY", "max_horizontal_accel_m_s2", JERK_RAMP_S, 0.8),
+    ParamMapping("PSC_JERK_Z", "max_up_accel_m_s2", JERK_RAMP_S, 0.8),
+    ParamMapping("PSC_JERK_Z", "max_down_accel_m_s2", JERK_RAMP_S, 0.8),
 )
 
 PX4_MAP: tuple[ParamMapping, ...] = (
@@ -375,21 +404,26 @@ def combine_limits(
     autopilot: AutopilotEnvelope | None = None,
     flags: PlanningLimits | None = None,
     defaults: AutopilotEnvelope | PlanningLimits | None = None,
+    flag_sources: Mapping[str, str] | None = None,
+    profile_source: str = "profile",
 ) -> ResolvedLimits:
     """The tightest of profile, autopilot and flags, each value with its source.
 
     Sources: "flag", "autopilot:PARAM", "profile"; where none of the three gives a field, the
     ``defaults`` layer ("default:PARAM" for :func:`stock_autopilot_limits`, else "default").
     Ties go to the first of flag, autopilot, profile. Leave ``autopilot`` out to plan without
-    the autopilot's envelope (``--no-autopilot-limits``).
+    the autopilot's envelope (``--no-autopilot-limits``). ``flag_sources`` names the flag of a
+    field (e.g. "--max-tilt"; default "flag"), ``profile_source`` the profile (e.g. its path).
+    This is the one limit resolution of ``plan``, ``fly`` and the daemon.
     """
     layers: list[tuple[PlanningLimits, Mapping[str, str] | str]] = []
     if flags is not None:
-        layers.append((flags, "flag"))
+        fs = flag_sources or {}
+        layers.append((flags, {n: fs.get(n, "flag") for n in LIMIT_FIELDS}))
     if autopilot is not None:
         layers.append((autopilot.limits, autopilot.sources))
     if profile is not None:
-        layers.append((profile, "profile"))
+        layers.append((profile, profile_source))
     values: dict[str, float] = {}
     sources: dict[str, str | None] = {name: None for name in LIMIT_FIELDS}
     for name in LIMIT_FIELDS:

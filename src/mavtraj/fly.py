@@ -25,6 +25,16 @@ Safety rules (issue 7), each enforced in one place here:
   looked at the vehicle again (no jump ahead in the plan).
 - Memory is flat: samples are a ring buffer, tracking errors streaming statistics.
 
+The envelope (issue 8): at engage the autopilot's tracking limits are read with the PARAM
+protocol (:func:`mavtraj.envelope.read_envelope`; a backend without a PARAM client plans at
+the autopilot's stock limits, said so in the source) and combined with the profile's limits and
+the flags into the tightest set (:func:`mavtraj.envelope.combine_limits`, the one resolution of
+``plan``, ``fly`` and the daemon). The main plan, the take-off climb, replans and the
+deceleration of a hold all plan within it. A replan plans within what the vehicle achieved
+(the accelerations lowered to the measured ones), never the plan it just failed to follow.
+A flight is ``ok`` only after arrival (:class:`mavtraj.arrival.ArrivalDetector`), else
+``not_arrived`` (exit 7). Setpoints can lead the plan (``lead``, :mod:`mavtraj.lead`).
+
 The stream runs in its own thread so it never lapses while a command blocks.
 """
 
@@ -45,9 +55,21 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from mavtraj.arrival import EXIT_NOT_ARRIVED, ArrivalConfig, ArrivalDetector
 from mavtraj.clock import Clock
+from mavtraj.envelope import (
+    STOCK_PARAMS,
+    AutopilotEnvelope,
+    PlanningLimits,
+    ResolvedLimits,
+    autopilot_limits,
+    combine_limits,
+    profile_limits,
+    read_envelope,
+)
 from mavtraj.errors import EngagementError, InvalidInputError, LinkError
 from mavtraj.frames import enu_to_ned, ned_to_enu
+from mavtraj.lead import LagIdentifier, LeadPolicy
 from mavtraj.link.base import (
     AutopilotKind,
     AutopilotLink,
@@ -66,6 +88,7 @@ __all__ = [
     "EXIT_HANGUP",
     "EXIT_INTERRUPTED",
     "EXIT_LINK_LOST",
+    "EXIT_NOT_ARRIVED",
     "EXIT_OK",
     "EXIT_PILOT_TAKEOVER",
     "EXIT_REFUSED",
@@ -108,6 +131,7 @@ STATUS_EXIT = {
     "stream_failed": EXIT_ABORTED,
     "stalled": EXIT_ABORTED,
     "infeasible": EXIT_ABORTED,
+    "not_arrived": EXIT_NOT_ARRIVED,
     "interrupted": EXIT_INTERRUPTED,
     "terminated": EXIT_TERMINATED,
     "hangup": EXIT_HANGUP,
@@ -116,7 +140,17 @@ STATUS_EXIT = {
 PRESTREAM_S = 1.2  # PX4 wants setpoints >= 1 s before OFFBOARD (autopilot seconds)
 MONITOR_PERIOD_S = 0.05  # watchdog cadence [s, stream clock]
 ON_GROUND_AGL_M = 0.3  # below this height above the start the vehicle counts as on the ground
-ARRIVAL_TOLERANCE_M = 0.3
+ARRIVAL_TOLERANCE_M = 0.3  # actual_duration_s: first time this close to the goal [m]
+REPLAN_DERATE_MIN = 0.3  # a replan lowers the accelerations to at least this fraction
+REPLAN_DERATE_MAX = 0.8  # ... and to at most this fraction (never the same plan again)
+HOLD_DECEL_SPEED_M_S = 0.5  # a hold from above this speed is a planned deceleration
+HOLD_DECEL_ACCEL_M_S2 = 1.5  # its acceleration when the envelope gives none [m/s^2]
+LEAD_WINDOW_S = 3.0  # --lead auto: identify the lag from the first seconds of tracking
+# --lead auto's value until (or unless) the lag is identified, per autopilot [s]: PX4 offboard
+# lags its setpoints (conformance README: best-fit lag 0.4-0.6 s); ArduCopter's shaper does not
+# lag a jerk-limited plan (0.04-0.08 s), and a lead makes it worse (DESIGN.md).
+LEAD_FALLBACK_S = {AutopilotKind.PX4: 0.0, AutopilotKind.ARDUPILOT: 0.0}
+NO_PARAM_CLIENT = "stock (backend has no PARAM client)"
 MAX_SAMPLES = 30_000  # flown samples kept for the plot (10 min at 50 Hz): a ring buffer
 MAX_STALL_RECOVERIES = 5  # then the flight holds and ends
 STALL_RESYNC_S = 0.3  # after a stall, telemetry must arrive this much later to count [s, wall]
@@ -158,8 +192,11 @@ class FlyOptions:
 
     ``min_altitude_m``: the goal and every planned point stay at least this high above the
     ground reference (:func:`ground_down_m`) unless ``allow_below``; ``max_distance_m``: the
-    goal is at most this far from the start. ``limit_sources`` names where each planning
-    limit came from (reported in the summary's ``limits``)."""
+    goal is at most this far from the start. ``max_speed_m_s``/``max_thrust_n``/
+    ``max_tilt_deg`` are the flags' limits; the plan uses the tightest of them, ``profile``'s
+    limits and (``autopilot_limits``) the autopilot's envelope. ``limit_sources`` names the flag
+    of each (reported in the summary's ``limits``). ``lead``: setpoints ahead of the plan;
+    ``arrival``: when the flight counts as arrived."""
 
     goal_position_m: Vec3
     goal_velocity_m_s: Vec3 = (0.0, 0.0, 0.0)
@@ -184,6 +221,10 @@ class FlyOptions:
     allow_below: bool = False
     max_distance_m: float = 1000.0
     limit_sources: Mapping[str, str] = field(default_factory=dict)
+    profile: Any = None  # mavtraj.config.VehicleProfile: its limits (and vehicle if none given)
+    autopilot_limits: bool = True  # read the autopilot's envelope at engage (PARAM protocol)
+    lead: LeadPolicy = field(default_factory=lambda: LeadPolicy("auto"))
+    arrival: ArrivalConfig = field(default_factory=ArrivalConfig)
 
     def __post_init__(self) -> None:
         if self.frame not in ("ned", "enu"):
@@ -214,6 +255,10 @@ class FlyOptions:
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and 0 < v <= upper):
                 raise InvalidInputError(f"{name} must be > 0 and <= {upper:g}, got {v!r}")
+        if not isinstance(self.lead, LeadPolicy):
+            raise InvalidInputError(f"lead must be a LeadPolicy, got {self.lead!r}")
+        if not isinstance(self.arrival, ArrivalConfig):
+            raise InvalidInputError(f"arrival must be an ArrivalConfig, got {self.arrival!r}")
         if self.on_end not in ("handover", "hold"):
             raise InvalidInputError(f"on_end must be 'handover' or 'hold', got {self.on_end!r}")
         _check_seconds("hold_s", self.hold_s, allow_zero=True)
@@ -454,6 +499,15 @@ class _Flight:
         # for the daemon's engine. Link stamps (heartbeat_local_s, ...) use the same base.
         self.wall: Callable[[], float] = time.monotonic
         self.wall_sleep: Callable[[float], None] = time.sleep
+        # the envelope (resolved at engage) and what replans learnt of the vehicle
+        self.resolved: ResolvedLimits | None = None
+        self.accel_factor = 1.0  # replans: fraction of the envelope's accelerations achieved
+        self.arrival: ArrivalDetector | None = None
+        self.lead_s = 0.0
+        self.lead_source = "off"
+        self.lag_id: LagIdentifier | None = None
+        self.lag_estimate: Any = None
+        self.hold_decelerated = False
 
     # ------------------------------------------------------------------ helpers
     def _now(self) -> float:
@@ -472,6 +526,15 @@ class _Flight:
             cur = (t, s.position_ned_m, s.velocity_ned_m_s)
             self.samples.append(cur)
             self._observe_online(cur)
+            if (
+                self.arrival is not None
+                and finite3(s.position_ned_m)
+                and finite3(s.velocity_ned_m_s)
+            ):
+                with contextlib.suppress(InvalidInputError):  # a sample out of order: skipped
+                    self.arrival.update(t, s.position_ned_m, s.velocity_ned_m_s)
+            if self.lag_id is not None:
+                self.lag_id.add_measurement(t, s.position_ned_m)
             self._prev = cur
         return new
 
@@ -521,8 +584,58 @@ class _Flight:
         assert st.position_ned_m is not None and st.velocity_ned_m_s is not None
         return self._solve(st.position_ned_m, st.velocity_ned_m_s, goal_p_ned, goal_v_ned, main)
 
+    def planning_limits(self) -> PlanningLimits:
+        """The limits plans use now: the resolved envelope, its accelerations lowered to what
+        the vehicle achieved when a replan found it could not follow (``accel_factor``)."""
+        lim = self.resolved.limits if self.resolved is not None else self._flag_limits()
+        if self.accel_factor < 1.0:
+            lim = lim.scaled_accelerations(self.accel_factor)
+        return lim
+
+    def _flag_limits(self) -> PlanningLimits:
+        o = self.opts
+        return PlanningLimits(
+            max_speed_m_s=o.max_speed_m_s, max_thrust_n=o.max_thrust_n, max_tilt_deg=o.max_tilt_deg
+        )
+
+    def resolve_limits(self) -> ResolvedLimits:
+        """At engage: the tightest of the flags, the profile and the autopilot's envelope (read
+        over the PARAM protocol; ``autopilot_limits=False`` leaves it out), with sources."""
+        opts = self.opts
+        prof = opts.profile
+        autopilot: AutopilotEnvelope | None = None
+        if opts.autopilot_limits:
+            autopilot = self._read_envelope()
+        res = combine_limits(
+            profile=profile_limits(prof) if prof is not None else None,
+            autopilot=autopilot,
+            flags=self._flag_limits(),
+            flag_sources=opts.limit_sources,
+            profile_source=f"profile {prof.source}" if prof is not None else "profile",
+        )
+        self.resolved = res
+        log.info("planning limits: %s", res.to_json())
+        return res
+
+    def _read_envelope(self) -> AutopilotEnvelope:
+        kind = self.link.kind
+        env: AutopilotEnvelope | None = None
+        try:
+            env = read_envelope(self.link, self.opts.command_timeout_s)
+        except (LinkError, InvalidInputError) as exc:
+            log.warning("could not read the autopilot's envelope parameters: %s", exc)
+        if env is None or not env.sources:
+            # Nothing read (a backend without a PARAM client, e.g. MAVSDK's here): plan at the
+            # autopilot's stock limits, and say so in each source.
+            log.warning("no envelope parameters read: planning at %s's stock limits", kind.value)
+            return autopilot_limits(kind, STOCK_PARAMS.get(kind, {}), (), prefix=NO_PARAM_CLIENT)
+        if env.missing:
+            log.info("envelope parameters the autopilot lacks: %s", ", ".join(env.missing))
+        return env
+
     def _solve(self, p0: Vec3, v0: Vec3, goal_p_ned: Vec3, goal_v_ned: Vec3, main: bool) -> Any:
-        """Solve in the planning frame (NED, or ENU converted here and nowhere else)."""
+        """Solve in the planning frame (NED, or ENU converted here and nowhere else), within
+        :meth:`planning_limits`."""
         from mavtraj.solver import BoundaryState, solve
 
         if self.opts.frame == "enu":
@@ -531,35 +644,27 @@ class _Flight:
         else:
             goal_p, goal_v = goal_p_ned, goal_v_ned
         duration: float | None = None
-        max_speed = max_thrust = None
-        if main:
-            if self.opts.duration_s is not None:
-                if not self.legs:
-                    duration = self.opts.duration_s
-                else:  # a replan keeps the original arrival time when there is time left
-                    remaining = self.legs[0][0] + self.opts.duration_s - self._now()
-                    duration = remaining if remaining > 0.5 else None
-            max_speed, max_thrust = self.opts.max_speed_m_s, self.opts.max_thrust_n
+        if main and self.opts.duration_s is not None:
+            if not self.legs:
+                duration = self.opts.duration_s
+            else:  # a replan keeps the original arrival time when there is time left
+                remaining = self.legs[0][0] + self.opts.duration_s - self._now()
+                duration = remaining if remaining > 0.5 else None
         start, goal = BoundaryState(p0, v0), BoundaryState(goal_p, goal_v)
-
-        # The tilt limit is the solver's: the thrust must stay within max_tilt_deg of "up".
-        sol = solve(
-            start,
-            goal,
-            self.vehicle,
-            duration,
-            max_speed_m_s=max_speed,
-            max_thrust_n=max_thrust,
-            max_tilt_deg=self.opts.max_tilt_deg,
-        )
+        lim = self.planning_limits()
+        sol = solve(start, goal, self.vehicle, duration, limits=lim.to_solver_limits())
+        if sol.status == "infeasible" and duration is not None and self.legs:
+            # a replan cannot keep the arrival time within the envelope: the cheapest one that is
+            sol = solve(start, goal, self.vehicle, None, limits=lim.to_solver_limits())
         log.info(
-            "plan: %s, %.2f s, cost %.1f (%s) from %s to %s",
+            "plan: %s, %.2f s, cost %.1f (%s) from %s to %s, binding %s",
             sol.status,
             sol.duration_s,
             sol.cost,
             sol.method,
             p0,
             goal_p,
+            getattr(sol, "binding_limits", ()),
         )
         return sol
 
@@ -620,6 +725,7 @@ class _Flight:
                 f"the vehicle is disarmed ({st.mode_name}); pass --arm to let mavtraj arm it"
             )
         self.arm_allowed = opts.arm and not st.armed
+        self.resolve_limits()  # before anything is commanded: the plan must fit the envelope
         self.preflight(st)
         assert st.position_ned_m is not None
         hold_yaw = self._yaw_now(st).yaw_rad
@@ -819,16 +925,60 @@ class _Flight:
             self.status = "below_floor"
             self.message = f"the plan from here dips to D={worst:.2f} m, below the floor: held"
             return
-        src = TrajectorySource(sol.trajectory, self._now(), self._yaw_now(st), frame=opts.frame)
-        leg = _Leg(src, sol)
-        self.legs.append((src.t_start_s, leg))
-        self._start_stream(src)
         self._collect()  # samples from before the leg are not tracking samples
+        self._setup_lead()
+        src = TrajectorySource(sol.trajectory, self._now(), self._yaw_now(st), frame=opts.frame)
+        self._begin_leg(src, sol)
+        self._start_stream(src)
         self._last_monitor_wall = self.wall()
         try:
             self._monitor(goal_p, goal_v)
         except _Hold as h:
             self._hold_here(h.reason, h.status)
+
+    def _setup_lead(self) -> None:
+        """``--lead``: a fixed lead, or auto (the autopilot's typical lag until the first
+        seconds of tracking identify it, :class:`mavtraj.lead.LagIdentifier`)."""
+        policy = self.opts.lead
+        if policy.mode == "fixed":
+            assert policy.seconds is not None
+            self.lead_s, self.lead_source = policy.seconds, "flag" if policy.seconds else "off"
+            return
+        self.lead_s = LEAD_FALLBACK_S.get(self.link.kind, 0.0)
+        self.lead_source = f"default ({self.link.kind.value})"
+        self.lag_id = LagIdentifier(LEAD_WINDOW_S)
+
+    def _begin_leg(self, src: TrajectorySource, sol: Any) -> None:
+        """A new main leg: it leads by the current lead; arrival is judged at its end."""
+        src.lead_s = self.lead_s
+        self.legs.append((src.t_start_s, _Leg(src, sol)))
+        opts = self.opts
+        self.arrival = ArrivalDetector(
+            opts.goal_position_ned_m,
+            src.t_start_s + src.duration_s,
+            opts.goal_velocity_ned_m_s,
+            opts.arrival,
+        )
+
+    def _identify_lag(self, t: float, src: TrajectorySource) -> None:
+        """--lead auto: record the setpoint as sent; once the window is full, identify the
+        lag and lead by it from then on (identified against the setpoints as sent, the
+        estimate is the autopilot's own lag whatever lead was in use)."""
+        ident = self.lag_id
+        if ident is None:
+            return
+        sent = src.sample_ned(np.array([t - src.t_start_s + src.lead_s]))[0][0]
+        ident.add_command(t, _vec(sent))
+        if not ident.full:
+            return
+        est = ident.estimate()
+        self.lag_id = None
+        self.lag_estimate = est
+        lead, source = self.opts.lead.resolve(est, self.lead_s, self.lead_source)
+        log.info("lag: %s (%s): lead %.3f s (%s)", est.status, est.reason, lead, source)
+        self.lead_s, self.lead_source = lead, source
+        for _, leg in self.legs:
+            leg.source.lead_s = lead
 
     def _monitor(self, goal_p: Vec3, goal_v: Vec3) -> None:
         opts = self.opts
@@ -843,10 +993,12 @@ class _Flight:
                 t = self.clock.stamp(s.autopilot_s, s.local_s)
                 cur_src = self._source_at(t)
                 if cur_src is not None and t <= cur_src.t_start_s + cur_src.duration_s:
+                    # against the plan itself, not the led setpoints
                     p_plan = cur_src.sample_ned(np.array([t - cur_src.t_start_s]))[0][0]
                     self.track.add(math.dist(s.position_ned_m, _vec(p_plan)))
-            cur = self.link.state()
             src = self.legs[-1][1].source
+            self._identify_lag(now, src)
+            cur = self.link.state()
             expected: Vec3 | None = None
             if cur.position_ned_m is not None and cur.position_local_s is not None:
                 t_s = self.clock.stamp(cur.position_autopilot_s, cur.position_local_s)
@@ -861,6 +1013,7 @@ class _Flight:
                 raise _Hold(d.reason, d.reason.value)
             if d.action is Action.REPLAN:
                 log.warning("watchdog: replan (deviation %.2f m)", d.deviation_m or 0.0)
+                self._derate_to_achieved(src)
                 new = self._plan(cur, goal_p, goal_v, main=True)
                 self.replans += 1
                 if new.status != "infeasible":
@@ -870,26 +1023,112 @@ class _Flight:
                     nsrc = TrajectorySource(
                         new.trajectory, self._now(), self._yaw_now(cur), opts.frame
                     )
-                    self.legs.append((nsrc.t_start_s, _Leg(nsrc, new)))
+                    self._begin_leg(nsrc, new)
                     self._start_stream(nsrc)
                     src = nsrc
-            t_end = src.t_start_s + src.duration_s
-            if now >= t_end + (opts.hold_s if opts.hold_s is not None else 0.0):
-                return  # hold_s None: the "hold" phase goes on holding the goal
+            if self._ended(now, src):
+                return
+
+    def _ended(self, now: float, src: TrajectorySource) -> bool:
+        """After the plan: ``ok`` once arrived (and held ``hold_s``), ``not_arrived`` when the
+        settle timeout passes first (the stream holds the goal meanwhile)."""
+        opts = self.opts
+        t_end = src.t_start_s + src.duration_s
+        if now < t_end or self.arrival is None:
+            return False
+        state = self.arrival.expire(now)
+        if state == "not_arrived":
+            r = self.arrival.result()
+            self.status = "not_arrived"
+            err = r.arrival_position_error_m
+            self.message = (
+                f"not arrived: {'n/a' if err is None else format(err, '.2f')} m from the goal "
+                f"{opts.arrival.timeout_s:g} s after the planned arrival (arrival: within "
+                f"{opts.arrival.radius_m:g} m and {opts.arrival.speed_m_s:g} m/s for "
+                f"{opts.arrival.settle_s:g} s)"
+            )
+            return True
+        if state != "arrived":
+            return False
+        # hold_s None: the "hold" phase goes on holding the goal
+        return now >= t_end + (opts.hold_s if opts.hold_s is not None else 0.0)
+
+    def _derate_to_achieved(self, src: TrajectorySource) -> None:
+        """Before a replan: the vehicle did not follow the last plan, so plan the next one
+        within the accelerations it achieved (measured from the velocity telemetry of the
+        leg), at most REPLAN_DERATE_MAX of the last plan's: never the same plan again."""
+        t0 = src.t_start_s
+        rows = [(t, v) for t, _, v in self.samples if t >= t0]
+        planned_peak = self._peak_horizontal_accel(src)
+        factor = REPLAN_DERATE_MAX
+        achieved = _peak_accel_from_velocity(rows)
+        if achieved is not None and planned_peak is not None and planned_peak > 1e-6:
+            factor = min(REPLAN_DERATE_MAX, max(REPLAN_DERATE_MIN, achieved / planned_peak))
+        self.accel_factor *= factor
+        log.warning(
+            "replan within the achieved envelope: peak horizontal acceleration achieved %s, "
+            "planned %s m/s^2: accelerations x%.2f (now x%.2f of the envelope)",
+            "n/a" if achieved is None else f"{achieved:.2f}",
+            "n/a" if planned_peak is None else f"{planned_peak:.2f}",
+            factor,
+            self.accel_factor,
+        )
+
+    def _peak_horizontal_accel(self, src: TrajectorySource) -> float | None:
+        tt = np.linspace(0.0, src.duration_s, 200)
+        a = src.sample_ned(tt)[2]
+        if a.size == 0:
+            return None
+        return float(np.max(np.hypot(a[:, 0], a[:, 1])))
 
     def _hold_here(self, reason: Reason, status: str) -> None:
         """Stop the plan, hold where the vehicle is (the stream keeps running)."""
         cur = self.link.state()
+        self.status = status
+        self.message = f"watchdog held the vehicle: {status}"
         if self.streamer is not None:
             if cur.position_ned_m is not None and finite3(cur.position_ned_m):
+                if reason is not Reason.TELEMETRY_LOST and self._decelerate(cur):
+                    return
                 hold = HoldSource(cur.position_ned_m, self._yaw_now(cur).yaw_rad)
                 self.streamer.resume(hold)
             else:  # no (finite) position: keep holding the last setpoint sent
                 self.streamer.freeze()
-        self.status = status
-        self.message = f"watchdog held the vehicle: {status}"
         if reason is Reason.TELEMETRY_LOST:
             self._watch_silence()
+
+    def _decelerate(self, cur: VehicleState) -> bool:
+        """A hold from speed: a planned stop within the envelope (to where the vehicle stops
+        at the envelope's horizontal acceleration), streamed until it ends; never a position
+        setpoint at the current position while moving fast. False when slow or unplannable."""
+        p, v = cur.position_ned_m, cur.velocity_ned_m_s
+        if p is None or v is None or not finite3(v):
+            return False
+        speed = math.hypot(*v)
+        if speed <= HOLD_DECEL_SPEED_M_S:
+            return False
+        lim = self.planning_limits()
+        a = lim.max_horizontal_accel_m_s2 or HOLD_DECEL_ACCEL_M_S2
+        reach = speed / (2.0 * a)  # stopping distance / speed [s]
+        stop = _vec(np.asarray(p) + np.asarray(v) * reach)
+        if not self.opts.allow_below and self.ground_d is not None:  # never stop lower
+            floor_d = self.ground_d - self.opts.min_altitude_m
+            stop = (stop[0], stop[1], min(stop[2], max(p[2], floor_d)))
+        sol = self._solve(p, v, stop, (0.0, 0.0, 0.0), False)
+        if sol.status == "infeasible" or self._below_floor(sol, p[2]) is not None:
+            log.warning("hold from %.1f m/s: no deceleration plan, holding in place", speed)
+            return False
+        assert self.streamer is not None
+        src = TrajectorySource(sol.trajectory, self._now(), self._yaw_now(cur), self.opts.frame)
+        self.streamer.resume(src)
+        self.hold_decelerated = True
+        log.warning("hold from %.1f m/s: decelerating over %.2f s", speed, src.duration_s)
+        t_end = src.t_start_s + src.duration_s
+        while self._now() < t_end:
+            self._sleep(MONITOR_PERIOD_S)
+            self._collect()
+            self._check_engaged(self.link.state())
+        return True
 
     def _watch_silence(self) -> None:
         """Telemetry stopped: keep holding and watching until it returns or the link is lost
@@ -985,28 +1224,36 @@ class _Flight:
         return FlightResult(summary, code, self.message, planned, flown, self.link.kind.value)
 
     def limits_summary(self) -> dict[str, dict[str, Any]]:
+        """Each planning limit with its source (strict JSON, null for unknown), the floor and
+        the reach. Before engage (no envelope read) the flags' limits alone."""
         opts = self.opts
         src = opts.limit_sources
-
-        def lim(key: str, value: float | None, default_source: str) -> dict[str, Any]:
-            return {"value": value, "source": src.get(key, default_source if value is not None
-                                                          else "none")}  # fmt: skip
-
-        return {
-            "max_speed_m_s": lim("max_speed_m_s", opts.max_speed_m_s, "FlyOptions"),
-            "max_thrust_n": lim("max_thrust_n", opts.max_thrust_n, "FlyOptions"),
-            "max_tilt_deg": lim("max_tilt_deg", opts.max_tilt_deg, "FlyOptions"),
-            "min_altitude_m": {
-                "value": None if opts.allow_below else opts.min_altitude_m,
-                "source": src.get(
-                    "min_altitude_m", "--allow-below" if opts.allow_below else "default"
+        res = self.resolved
+        if res is None:
+            res = combine_limits(
+                profile=profile_limits(opts.profile) if opts.profile is not None else None,
+                flags=self._flag_limits(),
+                flag_sources=src,
+                profile_source=(
+                    f"profile {opts.profile.source}" if opts.profile is not None else "profile"
                 ),
-            },
-            "max_distance_m": {
-                "value": opts.max_distance_m,
-                "source": src.get("max_distance_m", "default"),
-            },
+            )
+        out: dict[str, dict[str, Any]] = dict(res.to_json())
+        if self.accel_factor < 1.0:
+            lim = self.planning_limits()
+            for name in ("max_horizontal_accel_m_s2", "max_up_accel_m_s2",
+                         "max_down_accel_m_s2", "max_tilt_deg"):  # fmt: skip
+                if out[name]["value"] is not None:
+                    out[name]["replanned_value"] = getattr(lim, name)
+        out["min_altitude_m"] = {
+            "value": None if opts.allow_below else opts.min_altitude_m,
+            "source": src.get("min_altitude_m", "--allow-below" if opts.allow_below else "default"),
         }
+        out["max_distance_m"] = {
+            "value": opts.max_distance_m,
+            "source": src.get("max_distance_m", "default"),
+        }
+        return out
 
     def _summary(self) -> dict[str, Any]:
         stats = self.streamer.stats() if self.streamer is not None else None
@@ -1029,7 +1276,17 @@ class _Flight:
             "stalls": self.streamer.stalls if self.streamer is not None else 0,
             "telemetry_rejected": int(getattr(self.link, "telemetry_rejected", 0)),
             "limits": self.limits_summary(),
+            "arrival_position_error_m": None,
+            "settle_time_s": None,
+            "lead_s": self.lead_s if self.legs else None,
+            "lead_source": self.lead_source if self.legs else None,
         }
+        if self.arrival is not None and self.legs:
+            r = self.arrival.result()
+            s["arrival_position_error_m"] = r.arrival_position_error_m
+            s["settle_time_s"] = r.settle_time_s
+            if r.arrived_at_s is not None:
+                s["actual_duration_s"] = float(r.arrived_at_s - self.legs[0][0])
         if self.disarmed_after_failure:
             s["disarmed_after_failure"] = True
         if first is not None and last is not None:
@@ -1041,11 +1298,35 @@ class _Flight:
                 goal_v = np.array(last.source.goal_velocity_ned_m_s)
                 s["final_position_error_m"] = float(np.linalg.norm(np.array(cap[1]) - goal_p))
                 s["final_velocity_error_m_s"] = float(np.linalg.norm(np.array(cap[2]) - goal_v))
-            if self._arrived_t is not None:
+            if s["actual_duration_s"] is not None:
+                pass  # arrived (settled)
+            elif self._arrived_t is not None:
                 s["actual_duration_s"] = float(self._arrived_t - t_begin)
             elif self._closest is not None and cap is not None:
                 s["actual_duration_s"] = float(self._closest[1] - t_begin)
         return s
+
+
+def _peak_accel_from_velocity(
+    rows: list[tuple[float, Vec3]], window_s: float = 0.2
+) -> float | None:
+    """Peak horizontal acceleration [m/s^2] from (t, v) telemetry: velocity differences over
+    ``window_s`` (smooths telemetry noise); None with less than one window of samples."""
+    if len(rows) < 3:
+        return None
+    t = np.array([r[0] for r in rows])
+    v = np.array([r[1][:2] for r in rows], dtype=np.float64)
+    j = np.searchsorted(t, t + window_s)
+    ok = j < len(t)
+    if not np.any(ok):
+        return None
+    i = np.nonzero(ok)[0]
+    dt = t[j[ok]] - t[i]
+    good = dt > 0
+    if not np.any(good):
+        return None
+    dv = v[j[ok]][good] - v[i][good]
+    return float(np.max(np.hypot(dv[:, 0], dv[:, 1]) / dt[good]))
 
 
 class _Hold(Exception):
@@ -1088,13 +1369,11 @@ def fly(
     commanded; once streaming, outcomes are reported in the result's status."""
     flight = _Flight(link, opts)
     flight.guard = guard
-    flight.vehicle = (
-        vehicle
-        if vehicle is not None
-        else (
-            opts.vehicle if opts.vehicle is not None else load_vehicle_ned_or_enu(None, opts.frame)
-        )
-    )
+    if vehicle is None:
+        vehicle = opts.vehicle
+    if vehicle is None and opts.profile is not None:
+        vehicle = opts.profile.vehicle("enu" if opts.frame == "enu" else "ned")
+    flight.vehicle = vehicle if vehicle is not None else load_vehicle_ned_or_enu(None, opts.frame)
 
     def phase(name: str) -> None:
         log.info("phase: %s", name)

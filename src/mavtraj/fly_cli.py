@@ -4,8 +4,12 @@ Exit codes: 0 success; 2 bad input (also a goal below the altitude floor or out 
 refused before anything is commanded); 3 engagement refused (mode/arming refused or
 overridden, wrong --autopilot, disarmed without --arm); 4 link lost or no answer;
 5 pilot took over (mode changed or disarmed by someone else); 6 aborted by the watchdog
-(telemetry lost, deviation) or no feasible plan; 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP (each
-after a clean hand-over and the summary).
+(telemetry lost, deviation) or no feasible plan; 7 not arrived (the plan was flown but the
+vehicle did not settle at the goal within --settle-timeout); 130 Ctrl-C, 143 SIGTERM,
+129 SIGHUP (each after a clean hand-over and the summary).
+
+Plans stay inside the tightest of the profile's limits, the autopilot's envelope (read over
+the PARAM protocol at engage; --no-autopilot-limits leaves it out) and the flags.
 """
 
 from __future__ import annotations
@@ -19,8 +23,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from mavtraj.arrival import ArrivalConfig
 from mavtraj.cli_paths import PLOT_EXTENSIONS, check_output_path
-from mavtraj.config import DEFAULT_PROFILE, load_vehicle, resolve_limits
+from mavtraj.config import DEFAULT_PROFILE, check_vehicle_value, load_vehicle
 from mavtraj.errors import EngagementError, InvalidInputError, LinkError
 from mavtraj.fly import (
     EXIT_BAD_INPUT,
@@ -33,6 +38,7 @@ from mavtraj.fly import (
     fly,
     strict_json_value,
 )
+from mavtraj.lead import parse_lead
 from mavtraj.link.base import AutopilotKind, AutopilotLink
 from mavtraj.setpoints import YawMode, YawPolicy
 from mavtraj.stream import DEFAULT_RATE_HZ
@@ -43,7 +49,6 @@ log = logging.getLogger(__name__)
 
 DEMO_PROFILE = Path(__file__).resolve().parents[2] / "configs" / "vehicles" / "dji_phantom4pro.toml"
 DEMO_GOAL = (10.0, 2.0, -5.0, 0.0, 2.0, 0.0)  # N, E, D, VN, VE, VD
-DEMO_MAX_TILT_DEG = 30.0  # the profile's mock tilts at most 35 deg; keep a margin for feedback
 
 
 def _floats(text: str, name: str, counts: tuple[int, ...]) -> tuple[float, ...]:
@@ -139,12 +144,18 @@ def options_from_args(args: argparse.Namespace) -> FlyOptions:
     _finite_flag("--min-altitude", min_alt, 0.0, 1e4)
     _finite_flag("--max-distance", max_dist, 1e-3, 1e6)
     profile = load_vehicle(args.vehicle) if args.vehicle else DEFAULT_PROFILE
-    limits = resolve_limits(
-        profile,
-        {"max_speed_m_s": args.max_speed, "max_thrust_n": args.max_thrust,
-         "max_tilt_deg": args.max_tilt},
-    )  # fmt: skip
-    sources = {k: v.source for k, v in limits.items()}
+    for flag, name, key in (("--max-speed", "max_speed", "max_speed_m_s"),
+                            ("--max-thrust", "max_thrust", "max_thrust_n"),
+                            ("--max-tilt", "max_tilt", "max_tilt_deg")):  # fmt: skip
+        if getattr(args, name) is not None:  # the profile's bounds, named by the flag
+            check_vehicle_value(key, getattr(args, name), flag)
+    # The flags are one layer of the limits; the profile's and the autopilot's are combined
+    # with them at engage (mavtraj.envelope.combine_limits, tightest of all).
+    sources: dict[str, str] = {
+        "max_speed_m_s": "--max-speed",
+        "max_thrust_n": "--max-thrust",
+        "max_tilt_deg": "--max-tilt",
+    }
     sources["min_altitude_m"] = (
         "--allow-below"
         if getattr(args, "allow_below", False)
@@ -156,17 +167,27 @@ def options_from_args(args: argparse.Namespace) -> FlyOptions:
         extra["command_timeout_s"] = args.command_timeout
     if getattr(args, "takeoff_timeout", None) is not None:
         extra["takeoff_timeout_s"] = args.takeoff_timeout
+    arrival = ArrivalConfig(
+        radius_m=getattr(args, "arrival_radius", 0.5),
+        speed_m_s=getattr(args, "arrival_speed", 0.5),
+        settle_s=getattr(args, "settle_s", 0.5),
+        timeout_s=getattr(args, "settle_timeout", 10.0),
+    )
     return FlyOptions(
         goal_position_m=(to[0], to[1], to[2]),
         goal_velocity_m_s=(to[3], to[4], to[5]) if len(to) == 6 else (0.0, 0.0, 0.0),
         frame=args.frame,
         vehicle=profile.vehicle("enu" if args.frame == "enu" else "ned"),
+        profile=profile,
+        autopilot_limits=not getattr(args, "no_autopilot_limits", False),
+        lead=parse_lead(getattr(args, "lead", "auto")),
+        arrival=arrival,
         arm=args.arm,
         takeoff_alt_m=args.takeoff_alt,
         duration_s=args.duration,
-        max_speed_m_s=limits["max_speed_m_s"].value,
-        max_thrust_n=limits["max_thrust_n"].value,
-        max_tilt_deg=limits["max_tilt_deg"].value,
+        max_speed_m_s=args.max_speed,
+        max_thrust_n=args.max_thrust,
+        max_tilt_deg=args.max_tilt,
         rate_hz=args.rate if args.rate is not None else DEFAULT_RATE_HZ,
         yaw=_yaw(args.yaw, args.frame),
         on_end=args.on_end,
@@ -208,6 +229,10 @@ def _emit(args: argparse.Namespace, result: FlightResult) -> int:
         )
         print(f"cost J                {_fmt(s['cost'], '.1f')}")
         print(f"final position error  {_fmt(s['final_position_error_m'], '.3f')} m")
+        print(
+            f"arrival error         {_fmt(s['arrival_position_error_m'], '.3f')} m, "
+            f"settled {_fmt(s['settle_time_s'], '.2f')} s after the planned arrival"
+        )
         print(f"final velocity error  {_fmt(s['final_velocity_error_m_s'], '.3f')} m/s")
         print(
             f"tracking error        rms {_fmt(s['rms_tracking_error_m'], '.3f')} m, "
@@ -219,8 +244,11 @@ def _emit(args: argparse.Namespace, result: FlightResult) -> int:
             f"overruns {s['overruns']}; replans {s['replans']}"
         )
         lim = ", ".join(
-            f"{k} {_fmt(v['value'], 'g')} ({v['source']})" for k, v in s["limits"].items()
+            f"{k} {_fmt(v['value'], 'g')} ({v['source']})"
+            for k, v in s["limits"].items()
+            if v["value"] is not None
         )
+        print(f"lead                  {_fmt(s['lead_s'], '.3f')} s ({s['lead_source']})")
         print(f"limits                {lim}", flush=True)
     if result.exit_code != 0:
         print(f"mavtraj fly: {result.message or s['status']}", file=sys.stderr)
@@ -284,8 +312,23 @@ def _add_fly_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-speed", type=float, metavar="V", help="speed limit [m/s]")
     p.add_argument("--max-thrust", type=float, metavar="N", help="thrust limit [N]")
     p.add_argument("--max-tilt", type=float, metavar="DEG",
-                   help="stretch a free-time plan until its thrust tilts at most DEG from "
-                   "vertical (e.g. PX4 MPC_TILTMAX_AIR)")  # fmt: skip
+                   help="limit the thrust's tilt from vertical [deg] (a flag only tightens "
+                   "the profile's and the autopilot's limits)")  # fmt: skip
+    p.add_argument("--no-autopilot-limits", action="store_true",
+                   help="do not read the autopilot's envelope (WPNAV_*/ANGLE_MAX/PSC_JERK_*, "
+                   "MPC_*) at engage: plan within the profile and flags only")  # fmt: skip
+    p.add_argument("--lead", default="auto", metavar="auto|SECONDS|0",
+                   help="send setpoints this far ahead of the plan [s]; auto: identify the "
+                   "autopilot's lag in the first 3 s of tracking (default auto)")  # fmt: skip
+    p.add_argument("--arrival-radius", type=float, default=0.5, metavar="M",
+                   help="arrived: within this distance of the goal [m] (default 0.5)")  # fmt: skip
+    p.add_argument("--arrival-speed", type=float, default=0.5, metavar="V",
+                   help="... and this close to the goal velocity [m/s] (default 0.5)")  # fmt: skip
+    p.add_argument("--settle-s", type=float, default=0.5, metavar="S",
+                   help="... for this long [s] (default 0.5)")  # fmt: skip
+    p.add_argument("--settle-timeout", type=float, default=10.0, metavar="S",
+                   help="not arrived (exit 7) if not settled this long after the planned "
+                   "arrival [s] (default 10)")  # fmt: skip
     p.add_argument("--rate", type=float, metavar="HZ", help="setpoint rate, 10-100 (default 50)")
     p.add_argument("--yaw", default="hold", metavar="hold|travel|free|DEG",
                    help="yaw policy (DEG: fixed, in --frame's convention)")  # fmt: skip
@@ -380,8 +423,7 @@ def run_demo(args: argparse.Namespace) -> int:
             connect=conn, autopilot=args.autopilot, to=goal, backend="pymavlink",
             record=args.record, baud=57600, vehicle=profile, frame="ned", arm=True,
             takeoff_alt=3.0, duration=None, max_speed=None, max_thrust=None,
-            max_tilt=DEMO_MAX_TILT_DEG,
-            rate=None, yaw="hold", on_end="handover", hold_s=1.0, clock="auto",
+            max_tilt=None, rate=None, yaw="hold", on_end="handover", hold_s=1.0, clock="auto",
             system_id=None, ready_timeout=60.0, identify_timeout=10.0, json=args.json,
             plot=args.plot,
         )  # fmt: skip

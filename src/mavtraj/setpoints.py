@@ -201,6 +201,10 @@ class TrajectorySource:
     ``frame`` is the frame the trajectory was planned in ("ned", or "enu" converted here).
     Before the start it gives the first point; after the end it holds the goal position
     with zero velocity and acceleration.
+
+    ``lead_s`` [s] feeds the plan ahead: the setpoint at stream time t is the plan at
+    t - t_start + lead (the autopilot follows its setpoints late; ``mavtraj.lead``). The
+    plan itself (:meth:`sample_ned`, the tracking reference) is not shifted.
     """
 
     def __init__(
@@ -219,6 +223,7 @@ class TrajectorySource:
         self._yaw = yaw
         self._last_yaw = yaw.yaw_rad
         self._lock = threading.Lock()
+        self.lead_s = 0.0
         end = self.sample_ned(np.array([self.duration_s]))
         self.goal_position_ned_m: Vec3 = _vec3(end[0][0], "goal position")
         self.goal_velocity_ned_m_s: Vec3 = _vec3(end[1][0], "goal velocity")
@@ -247,8 +252,21 @@ class TrajectorySource:
         return self._yaw.yaw_rad
 
     def at(self, t_s: float) -> Setpoint:
-        tau = t_s - self.t_start_s
+        lead = self.lead_s
+        tau = t_s - self.t_start_s + lead
         with self._lock:
+            over = tau - self.duration_s
+            if lead > 0 and 0 < over <= lead and any(self.goal_velocity_ned_m_s):
+                # led past the end of a fly-through plan: the goal state continues at the goal
+                # velocity (the plan has not ended yet; stopping early would brake the vehicle)
+                g, vg = self.goal_position_ned_m, self.goal_velocity_ned_m_s
+                return Setpoint(
+                    time_s=tau,
+                    position_ned_m=_vec3([g[i] + vg[i] * over for i in range(3)], "position"),
+                    velocity_ned_m_s=vg,
+                    acceleration_ned_m_s2=(0.0, 0.0, 0.0),
+                    yaw_rad=self._yaw_for(vg),
+                )
             if tau >= self.duration_s:
                 yaw = self._yaw_for(self.goal_velocity_ned_m_s)
                 return Setpoint(

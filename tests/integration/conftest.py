@@ -183,23 +183,23 @@ def _arm_audit(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) 
         yield
         return
     from mavtraj import fly as fly_module
-    from sitl_mocks.base import MockAutopilot
+    from sitl_mocks.commands import CommandService
 
     arms: list[int] = []
     allowed: list[bool] = []
-    orig_dispatch = MockAutopilot._dispatch_command
+    orig_dispatch = CommandService.dispatch  # every COMMAND_LONG/INT a mock receives
     orig_init = fly_module._Flight.__init__
 
-    def dispatch(self: Any, msg: Any, command: int, p: tuple[float, ...]) -> None:
-        if command == MAV_CMD_COMPONENT_ARM_DISARM and p and p[0] == 1.0:
+    def dispatch(self: Any, cmd: Any) -> None:
+        if cmd.command == MAV_CMD_COMPONENT_ARM_DISARM and cmd.p and cmd.p[0] == 1.0:
             arms.append(1)
-        orig_dispatch(self, msg, command, p)
+        orig_dispatch(self, cmd)
 
     def init(self: Any, link: Any, opts: Any) -> None:
         allowed.append(bool(opts.arm))
         orig_init(self, link, opts)
 
-    monkeypatch.setattr(MockAutopilot, "_dispatch_command", dispatch)
+    monkeypatch.setattr(CommandService, "dispatch", dispatch)
     monkeypatch.setattr(fly_module._Flight, "__init__", init)
     yield
     ARM_AUDIT.append((request.node.nodeid, len(arms), any(allowed)))

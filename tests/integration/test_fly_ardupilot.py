@@ -26,9 +26,9 @@ from tests.integration.test_fly_support import (
         ((10.0, 2.0, -5.0), (0.0, 2.0, 0.0), {"max_speed_m_s": 4.0}),
         ((-5.0, -5.0, -4.0), (0.0, 0.0, 0.0), {"duration_s": 6.0}),
         ((2.0, 1.0, -3.0), (0.0, 0.0, 0.0), {}),
-        ((10.0, 2.0, -5.0), (0.0, 2.0, 0.0), {"max_tilt_deg": 30.0}),
+        ((10.0, 2.0, -5.0), (0.0, 2.0, 0.0), {}),  # the README's flight, default flags
     ],
-    ids=["moving-goal-speed-limit", "fixed-time", "free-time-hop", "free-time-tilt-limit"],
+    ids=["moving-goal-speed-limit", "fixed-time", "free-time-hop", "readme-default-flags"],
 )
 def test_from_the_ground_guided_takeoff_then_targets(goal_p, goal_v, limits):
     with ArduPilotMock(options=MockOptions(speedup=SPEEDUP)) as mock:

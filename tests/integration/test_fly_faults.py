@@ -32,7 +32,7 @@ def test_case1_flight_under_faults(wind, faults):
                        wind_ned_m_s=wind, seed=3)  # fmt: skip
     with Px4Mock(options=opts, faults=faults) as mock:
         r = run(px4_link(mock), goal_position_m=(10.0, 2.0, -5.0),
-                goal_velocity_m_s=(0.0, 2.0, 0.0), max_tilt_deg=30.0)  # fmt: skip
+                goal_velocity_m_s=(0.0, 2.0, 0.0))  # fmt: skip
         # Issue 3's position bounds hold under faults too (timing: benchmarks/).
         assert_bounds(r)
 

@@ -1,4 +1,5 @@
-"""PX4 mock over UDP: flights from the ground and from hover, issue 3's bounds."""
+"""PX4 mock over UDP: flights from the ground and from hover with the shipped profile and
+default flags (the autopilot's envelope read at engage), issue 8's bounds."""
 
 from __future__ import annotations
 
@@ -31,6 +32,10 @@ KEYS = {
     "stalls",
     "telemetry_rejected",
     "limits",
+    "arrival_position_error_m",
+    "settle_time_s",
+    "lead_s",
+    "lead_source",
 }
 
 
@@ -40,9 +45,9 @@ KEYS = {
         ((10.0, 2.0, -5.0), (0.0, 2.0, 0.0), {"max_speed_m_s": 4.0}),  # Case-1-like, moving goal
         ((-4.0, 6.0, -3.0), (0.0, 0.0, 0.0), {"duration_s": 5.0}),  # fixed time
         ((0.0, 0.0, -6.0), (0.0, 0.0, 0.0), {}),  # free time, straight up
-        ((10.0, 2.0, -5.0), (0.0, 2.0, 0.0), {"max_tilt_deg": 30.0}),  # free time, tilt-limited
+        ((10.0, 2.0, -5.0), (0.0, 2.0, 0.0), {}),  # the README's flight, default flags
     ],
-    ids=["moving-goal-speed-limit", "fixed-time", "free-time-climb", "free-time-tilt-limit"],
+    ids=["moving-goal-speed-limit", "fixed-time", "free-time-climb", "readme-default-flags"],
 )
 def test_from_the_ground(goal_p, goal_v, limits):
     with Px4Mock(options=MockOptions(speedup=SPEEDUP)) as mock:

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import json
+import os
 import threading
 import time
+from pathlib import Path
 
+from mavtraj.config import load_vehicle
 from mavtraj.fly import FlightResult, FlyOptions, fly
 from mavtraj.link.base import AutopilotKind
 from mavtraj.link.mavlink_link import MavlinkLink
@@ -16,10 +19,22 @@ SPEEDUP = 2.0  # mock sim time runs this much faster; the stream follows the aut
 # The paper's Case 1 small rotorcraft (DJI Phantom 4 Pro), NED gravity.
 CASE1_NED = Vehicle(mass_kg=1.388, drag_kg_s=0.08, time_weight=10.0, gravity_m_s2=(0.0, 0.0, 9.81))
 
-# Issue 3's bounds (positions; setpoint timing is measured in benchmarks/, not asserted here:
-# a loaded machine must not fail a flight test).
-FINAL_POSITION_M = 0.3
+# The shipped profile every flight test flies with (as a user does: its [vehicle] and [limits]),
+# with the default flags: the autopilot's envelope read at engage, --lead auto, arrival 0.5 m /
+# 0.5 m/s / 0.5 s / 10 s.
+PROFILE_PATH = Path(__file__).resolve().parents[2] / "configs" / "vehicles" / "dji_phantom4pro.toml"
+PROFILE = load_vehicle(PROFILE_PATH)
+
+# Bounds (positions; setpoint timing is measured in benchmarks/, not asserted here: a loaded
+# machine must not fail a flight test). Issue 8: arrive (``ok``, settled) within 0.3 m with at
+# most one replan. The error at the *planned* arrival time (final_position_error_m) is bounded
+# from the calibrated mocks' measurements (README, "Tracking on the calibrated mocks"): the
+# PX4 mock ends rest-to-rest flights 0.17-0.32 m off at the planned time (its position
+# controller lags the deceleration), so 0.4 m there; ArduCopter's shaper ends within 0.13 m.
+ARRIVAL_POSITION_M = 0.3
+FINAL_POSITION_M = {"px4": 0.4, "ardupilot": 0.3}
 RMS_TRACKING_M = 0.5
+MAX_REPLANS = 1
 
 
 def px4_link(mock, expected=AutopilotKind.PX4, **kw) -> MavlinkLink:
@@ -31,7 +46,7 @@ def ardupilot_link(mock, expected=AutopilotKind.ARDUPILOT, **kw) -> MavlinkLink:
 
 
 def run(link, on_phase=None, **opts) -> FlightResult:
-    opts.setdefault("vehicle", CASE1_NED)
+    opts.setdefault("profile", PROFILE)
     opts.setdefault("arm", True)
     try:
         return fly(link, FlyOptions(**opts), on_phase=on_phase)
@@ -60,13 +75,33 @@ def after_sim_s(mock, after_s: float, fn, *args, phase: str = "fly", **kwargs):
     return on_phase
 
 
+def log_flight(result: FlightResult, name: str = "") -> None:
+    """Append the flight's numbers to $MAVTRAJ_FLIGHT_LOG (JSON lines) when it is set: the
+    per-flight table in the README is made from it."""
+    path = os.environ.get("MAVTRAJ_FLIGHT_LOG")
+    if not path:
+        return
+    s = result.summary
+    keys = ("status", "final_position_error_m", "arrival_position_error_m", "settle_time_s",
+            "rms_tracking_error_m", "max_tracking_error_m", "replans", "planned_duration_s",
+            "lead_s", "lead_source")  # fmt: skip
+    row = {"test": name or os.environ.get("PYTEST_CURRENT_TEST", "?"), "autopilot": result.autopilot}
+    row.update({k: s.get(k) for k in keys})
+    with open(path, "a", encoding="utf-8") as f:
+        f.write(json.dumps(row) + "\n")
+
+
 def assert_bounds(result: FlightResult) -> None:
     s = result.summary
+    log_flight(result)
     text = json.dumps(s, allow_nan=False)  # the whole summary in the failure message
     assert s["status"] == "ok", f"{result.message}: {text}"
     assert result.exit_code == 0
-    assert s["final_position_error_m"] <= FINAL_POSITION_M, text
+    assert s["arrival_position_error_m"] <= ARRIVAL_POSITION_M, text
+    assert s["settle_time_s"] is not None and s["settle_time_s"] >= 0.0, text
+    assert s["final_position_error_m"] <= FINAL_POSITION_M[result.autopilot], text
     assert s["rms_tracking_error_m"] <= RMS_TRACKING_M, text
+    assert s["replans"] <= MAX_REPLANS, text
     iv = s["setpoint_interval_s"]
     assert set(iv) == {"p50", "p99", "max"} and iv["p50"] > 0, text  # measured, not bounded
 

@@ -106,8 +106,9 @@ def test_fly_through_goal_arrives_without_settling() -> None:
     _feed(det, 3.0, 4.6, pos, vgoal)
     res = det.result()
     assert res.state == "arrived"
-    assert res.arrival_position_error_m is not None and res.arrival_position_error_m <= 0.5
-    assert res.arrived_at_s is not None and 3.5 <= res.arrived_at_s < 4.6
+    # judged at the planned arrival (4.0 s), not where the radius was first brushed (3.88 s)
+    assert res.arrived_at_s is not None and 4.0 <= res.arrived_at_s < 4.05
+    assert res.arrival_position_error_m == pytest.approx(0.15, abs=0.035)
 
 
 @pytest.mark.parametrize(

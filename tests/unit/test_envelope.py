@@ -64,13 +64,21 @@ def test_arducopter_dump_maps_to_si_with_margins() -> None:
     assert lim.max_horizontal_speed_m_s == pytest.approx(10.0 * 0.9)  # WPNAV_SPEED 1000 cm/s
     assert lim.max_climb_speed_m_s == pytest.approx(2.5 * 0.9)
     assert lim.max_descent_speed_m_s == pytest.approx(1.5 * 0.9)
-    assert lim.max_horizontal_accel_m_s2 == pytest.approx(2.5 * 0.8)  # WPNAV_ACCEL 250 cm/s^2
+    # WPNAV_ACCEL 250 cm/s^2 x 0.8 = 2.0, but the shaper's jerk (PSC_JERK_XY 5 m/s^3) ramps an
+    # acceleration step within 0.3 s only up to 5 x 0.3 x 0.8 = 1.2 m/s^2: the tighter counts
+    assert lim.max_horizontal_accel_m_s2 == pytest.approx(5.0 * 0.3 * 0.8)
     assert lim.max_up_accel_m_s2 == lim.max_down_accel_m_s2 == pytest.approx(1.0 * 0.8)
     assert lim.max_tilt_deg == pytest.approx(30.0 * 0.8)  # ANGLE_MAX 3000 cdeg; PSC_ANGLE_MAX 0
     assert lim.max_horizontal_jerk_m_s3 == pytest.approx(4.0)
     assert env.sources["max_tilt_deg"] == "autopilot:ANGLE_MAX"
-    assert env.sources["max_horizontal_accel_m_s2"] == "autopilot:WPNAV_ACCEL"
+    assert env.sources["max_horizontal_accel_m_s2"] == "autopilot:PSC_JERK_XY"
+    assert env.sources["max_up_accel_m_s2"] == "autopilot:WPNAV_ACCEL_Z"
     assert env.missing == () and env.ignored == {}
+    # without PSC_JERK_XY, WPNAV_ACCEL bounds it
+    no_jerk = {k: v for k, v in _dump("arducopter_sitl_params.txt").items() if k != "PSC_JERK_XY"}
+    assert autopilot_limits("ardupilot", no_jerk).limits.max_horizontal_accel_m_s2 == (
+        pytest.approx(2.5 * 0.8)
+    )
     # the conformance diagonal (2.31 m/s^2 horizontal, tracked at 0.11 m RMS) is what the
     # plan may ask; the aggressive quintic (9.24 m/s^2, flown at 4.6 and overshot 3.6 m) is not
     assert lim.max_horizontal_accel_m_s2 < 2.31 < 9.24
@@ -123,10 +131,18 @@ def test_planning_limits_validate_and_give_solver_kwargs() -> None:
     lim = PlanningLimits(max_tilt_deg=30, max_horizontal_accel_m_s2=2.0, max_thrust_n=30.0)
     assert lim.max_tilt_deg == 30.0 and isinstance(lim.max_tilt_deg, float)
     assert lim.as_solver_kwargs() == {
-        "max_horizontal_accel_m_s2": 2.0,
+        "max_horizontal_acceleration_m_s2": 2.0,
         "max_tilt_deg": 30.0,
         "max_thrust_n": 30.0,
     }
+    solver_limits = lim.to_solver_limits()  # the solver's own Limits, same names
+    assert solver_limits.max_horizontal_acceleration_m_s2 == 2.0
+    assert solver_limits.max_tilt_deg == 30.0 and solver_limits.max_speed_m_s is None
+    slower = lim.scaled_accelerations(0.5)
+    assert slower.max_horizontal_accel_m_s2 == 1.0 and slower.max_thrust_n == 30.0
+    assert math.tan(math.radians(slower.max_tilt_deg or 0)) == pytest.approx(
+        0.5 * math.tan(math.radians(30.0))
+    )
     assert (
         "max_horizontal_jerk_m_s3"
         not in PlanningLimits(max_horizontal_jerk_m_s3=4).as_solver_kwargs()
@@ -157,8 +173,8 @@ def test_combine_takes_the_tightest_with_sources_and_strict_json() -> None:
     lim, src = res.limits, res.sources
     assert lim.max_tilt_deg == pytest.approx(24.0) and src["max_tilt_deg"] == "autopilot:ANGLE_MAX"
     assert lim.max_climb_speed_m_s == 1.0 and src["max_climb_speed_m_s"] == "flag"
-    assert lim.max_horizontal_accel_m_s2 == pytest.approx(2.0)
-    assert src["max_horizontal_accel_m_s2"] == "autopilot:WPNAV_ACCEL"
+    assert lim.max_horizontal_accel_m_s2 == pytest.approx(1.2)
+    assert src["max_horizontal_accel_m_s2"] == "autopilot:PSC_JERK_XY"
     assert lim.max_thrust_n == 30.0 and src["max_thrust_n"] == "profile"
     assert lim.max_horizontal_speed_m_s == pytest.approx(9.0)  # WPNAV_SPEED 9 < profile 14
     assert lim.max_vertical_jerk_m_s3 == pytest.approx(4.0)

@@ -36,6 +36,7 @@ from collections.abc import Callable, Iterable
 from typing import TYPE_CHECKING, Any
 
 from mavtraj.clock import Clock
+from mavtraj.config import load_vehicle
 from mavtraj.daemon.config import COMPANION_COMPONENT_ID, DaemonConfig
 from mavtraj.daemon.engine_api import (
     EngineEvent,
@@ -52,6 +53,7 @@ from mavtraj.daemon.engine_api import (
     resolve_waypoints,
 )
 from mavtraj.daemon.geofence import FenceViolation, Geofence
+from mavtraj.envelope import PlanningLimits, combine_limits, profile_limits
 from mavtraj.errors import ConfigError, EngagementError, LinkError, MavtrajError
 from mavtraj.fly import (
     EXIT_ABORTED,
@@ -264,6 +266,11 @@ class FlyAdapterEngine:
         self._vehicle = load_vehicle_ned_or_enu(
             str(cfg.flight.vehicle) if cfg.flight.vehicle is not None else None, "ned"
         )
+        # the profile's limits are one layer of every flight's envelope (fly() combines them
+        # with the autopilot's, read at engage, and the config's)
+        self._profile = (
+            load_vehicle(cfg.flight.vehicle) if cfg.flight.vehicle is not None else None
+        )
         self._policy = EnginePolicy(allow_arm=cfg.flight.allow_arm, fence=cfg.geofence)
         self._link = _StoppableLink(link_factory(cfg))
         self._lock = threading.Lock()
@@ -447,13 +454,20 @@ class FlyAdapterEngine:
             p, v = (p[0], p[1], p[2] - self._cfg.flight.takeoff_alt_m), (0.0, 0.0, 0.0)
         for i, g in enumerate(goals):
             v_goal = g.position_ned_m, g.velocity_ned_m_s
+            # the profile's and the config's limits, combined as fly() combines them (the
+            # autopilot's envelope joins at engage)
+            limits = combine_limits(
+                profile=profile_limits(self._profile) if self._profile is not None else None,
+                flags=PlanningLimits(
+                    max_speed_m_s=g.max_speed_m_s, max_tilt_deg=self._cfg.flight.max_tilt_deg
+                ),
+            ).limits
             sol = solve(
                 BoundaryState(p, v),
                 BoundaryState(*v_goal),
                 self._vehicle_for(g),
                 g.duration_s,
-                max_speed_m_s=g.max_speed_m_s,
-                max_tilt_deg=self._cfg.flight.max_tilt_deg,
+                limits=limits.to_solver_limits(),
             )
             if sol.status == "infeasible" or sol.trajectory is None:
                 raise RequestRefused(
@@ -485,6 +499,7 @@ class FlyAdapterEngine:
             duration_s=g.duration_s,
             max_speed_m_s=g.max_speed_m_s,
             max_tilt_deg=fl.max_tilt_deg,
+            profile=self._profile,
             rate_hz=fl.rate_hz,
             on_end="handover",
             hold_s=g.hold_s,

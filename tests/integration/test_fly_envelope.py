@@ -1,0 +1,91 @@
+"""Issue 8 on the calibrated mocks: the shipped profile, default flags, both autopilots.
+
+The mocks shape and limit setpoints like ArduCopter's AC_PosControl and PX4's position
+controller (sitl_mocks/README.md). With the envelope read at engage (PARAM protocol) the issue's
+flights arrive within 0.3 m with at most one replan; without it (``--no-autopilot-limits``) the
+same flight fails on the mock as it does on the real autopilots. All timing is the mocks' clock.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from mavtraj.lead import LeadPolicy
+from sitl_mocks import ArduPilotMock, MockOptions, Px4Mock
+from tests.integration.test_fly_support import (
+    SPEEDUP,
+    ardupilot_link,
+    assert_bounds,
+    log_flight,
+    px4_link,
+    run,
+)
+
+MOCKS = {"px4": (Px4Mock, px4_link), "ardupilot": (ArduPilotMock, ardupilot_link)}
+
+# The issue's flights (NED, from a 3 m take-off): goal position [m], goal velocity [m/s].
+FLIGHTS = {
+    "short-hop": ((2.0, 0.0, -3.0), (0.0, 0.0, 0.0)),
+    "leg-30m": ((30.0, 0.0, -5.0), (0.0, 0.0, 0.0)),
+    "climb-sideways": ((4.0, 3.0, -10.0), (0.0, 0.0, 0.0)),
+    "goal-velocity": ((8.0, 0.0, -4.0), (2.0, 0.0, 0.0)),
+}
+
+
+@pytest.mark.parametrize("autopilot", sorted(MOCKS))
+@pytest.mark.parametrize("flight", sorted(FLIGHTS))
+def test_issue_flights_arrive_within_the_envelope(autopilot, flight):
+    mock_cls, link = MOCKS[autopilot]
+    goal_p, goal_v = FLIGHTS[flight]
+    with mock_cls(options=MockOptions(speedup=SPEEDUP)) as mock:
+        r = run(link(mock), goal_position_m=goal_p, goal_velocity_m_s=goal_v, takeoff_alt_m=3.0)
+    assert_bounds(r)
+    lim = r.summary["limits"]
+    # every limit with its source; the autopilot's parameters were read over PARAM
+    assert any(str(v["source"]).startswith("autopilot:") for v in lim.values()), lim
+    h = lim["max_horizontal_accel_m_s2"]
+    assert h["value"] is not None and h["source"] == (
+        "autopilot:MPC_ACC_HOR" if autopilot == "px4" else "autopilot:PSC_JERK_XY"
+    )
+    assert lim["max_tilt_deg"]["value"] <= 25.0  # the profile's P-mode tilt (or tighter)
+
+
+@pytest.mark.parametrize("autopilot", sorted(MOCKS))
+def test_without_the_autopilot_envelope_the_same_flight_fails(autopilot):
+    """The mock is hard enough: planned at the profile's limits alone (the plan the issue saw
+    fail on the real autopilots: 30 m in about 4 s), the flight does not meet the bounds."""
+    mock_cls, link = MOCKS[autopilot]
+    goal_p, goal_v = FLIGHTS["leg-30m"]
+    with mock_cls(options=MockOptions(speedup=SPEEDUP)) as mock:
+        r = run(
+            link(mock),
+            goal_position_m=goal_p,
+            goal_velocity_m_s=goal_v,
+            takeoff_alt_m=3.0,
+            autopilot_limits=False,
+        )
+    log_flight(r, f"no-autopilot-limits {autopilot}")
+    s = r.summary
+    text = json.dumps(s, allow_nan=False)
+    assert all(not str(v["source"]).startswith("autopilot:") for v in s["limits"].values())
+    failed = (
+        s["status"] != "ok"
+        or s["replans"] > 1
+        or (s["rms_tracking_error_m"] or 0.0) > 0.5
+        or (s["final_position_error_m"] or 0.0) > 0.3
+    )
+    assert failed, text
+
+
+def test_lead_is_reported_and_a_fixed_lead_is_flown():
+    with Px4Mock(options=MockOptions(speedup=SPEEDUP)) as mock:
+        r = run(
+            px4_link(mock),
+            goal_position_m=FLIGHTS["short-hop"][0],
+            takeoff_alt_m=3.0,
+            lead=LeadPolicy("fixed", 0.2),
+        )
+    assert_bounds(r)
+    assert r.summary["lead_s"] == 0.2 and r.summary["lead_source"] == "flag"
