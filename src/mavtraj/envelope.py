@@ -47,9 +47,12 @@ flight tasks (the recorded offboard step reached 6.9 m/s^2 against MPC_ACC_HOR_M
 
 * horizontal speed <- MPC_XY_VEL_MAX (m/s) x 0.9; climb / descent <- MPC_Z_VEL_MAX_UP / _DN x 0.9:
   clipped by the controller, keep room for the correction.
-* horizontal acceleration <- the smaller of MPC_ACC_HOR and MPC_ACC_HOR_MAX (m/s^2) x 1.0; up /
+* horizontal acceleration <- the smaller of MPC_ACC_HOR and MPC_ACC_HOR_MAX (m/s^2) x 0.8; up /
   down <- MPC_ACC_UP_MAX / MPC_ACC_DOWN_MAX x 1.0: not enforced in offboard, but the vehicle's own
-  tuned auto-mode acceleration, already well below saturation (6.9 m/s^2 in SIH).
+  tuned auto-mode acceleration, already well below saturation (6.9 m/s^2 in SIH). The 0.8 leaves
+  room for the position controller's correction: on the calibrated PX4 mock the README flight
+  (10 m with 2 m/s east) planned at 3.0 m/s^2 ended 0.32 m off at the planned arrival, at
+  2.4 m/s^2 0.26 m, at 2.0 m/s^2 0.20 m.
 * tilt <- MPC_TILTMAX_AIR (deg) x 0.8: the step and the aggressive move saturated at 46-48 deg, a
   plan at 45 has no authority left.
 * horizontal jerk <- the smaller of MPC_JERK_AUTO and MPC_JERK_MAX (m/s^3) x 0.8 (reported).
@@ -144,7 +147,6 @@ class PlanningLimits:
                 out[kw] = v
         return out
 
-
     def to_solver_limits(self) -> Any:
         """A :class:`mavtraj.solver.Limits` for ``solve(..., limits=...)``."""
         from mavtraj.solver import Limits
@@ -208,8 +210,8 @@ PX4_MAP: tuple[ParamMapping, ...] = (
     ParamMapping("MPC_XY_VEL_MAX", "max_horizontal_speed_m_s", 1.0, 0.9),
     ParamMapping("MPC_Z_VEL_MAX_UP", "max_climb_speed_m_s", 1.0, 0.9),
     ParamMapping("MPC_Z_VEL_MAX_DN", "max_descent_speed_m_s", 1.0, 0.9),
-    ParamMapping("MPC_ACC_HOR", "max_horizontal_accel_m_s2", 1.0, 1.0),
-    ParamMapping("MPC_ACC_HOR_MAX", "max_horizontal_accel_m_s2", 1.0, 1.0),
+    ParamMapping("MPC_ACC_HOR", "max_horizontal_accel_m_s2", 1.0, 0.8),
+    ParamMapping("MPC_ACC_HOR_MAX", "max_horizontal_accel_m_s2", 1.0, 0.8),
     ParamMapping("MPC_ACC_UP_MAX", "max_up_accel_m_s2", 1.0, 1.0),
     ParamMapping("MPC_ACC_DOWN_MAX", "max_down_accel_m_s2", 1.0, 1.0),
     ParamMapping("MPC_TILTMAX_AIR", "max_tilt_deg", 1.0, 0.8),

@@ -18,6 +18,7 @@ from tests.integration.test_fly_support import (
     SPEEDUP,
     ardupilot_link,
     assert_bounds,
+    bound_violations,
     log_flight,
     px4_link,
     run,
@@ -54,10 +55,11 @@ def test_issue_flights_arrive_within_the_envelope(autopilot, flight):
 
 @pytest.mark.parametrize("autopilot", sorted(MOCKS))
 def test_without_the_autopilot_envelope_the_same_flight_fails(autopilot):
-    """The mock is hard enough: planned at the profile's limits alone (the plan the issue saw
-    fail on the real autopilots: 30 m in about 4 s), the flight does not meet the bounds."""
+    """The mock is hard enough: the README's flight planned at the profile's limits alone
+    (``--no-autopilot-limits``: the plan the issue saw fail on the real autopilots) breaks the
+    bounds the same flight meets with the envelope (test_fly_px4/test_fly_ardupilot)."""
     mock_cls, link = MOCKS[autopilot]
-    goal_p, goal_v = FLIGHTS["leg-30m"]
+    goal_p, goal_v = (10.0, 2.0, -5.0), (0.0, 2.0, 0.0)
     with mock_cls(options=MockOptions(speedup=SPEEDUP)) as mock:
         r = run(
             link(mock),
@@ -70,13 +72,7 @@ def test_without_the_autopilot_envelope_the_same_flight_fails(autopilot):
     s = r.summary
     text = json.dumps(s, allow_nan=False)
     assert all(not str(v["source"]).startswith("autopilot:") for v in s["limits"].values())
-    failed = (
-        s["status"] != "ok"
-        or s["replans"] > 1
-        or (s["rms_tracking_error_m"] or 0.0) > 0.5
-        or (s["final_position_error_m"] or 0.0) > 0.3
-    )
-    assert failed, text
+    assert bound_violations(r) != [], text
 
 
 def test_lead_is_reported_and_a_fixed_lead_is_flown():

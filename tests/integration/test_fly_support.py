@@ -85,23 +85,40 @@ def log_flight(result: FlightResult, name: str = "") -> None:
     keys = ("status", "final_position_error_m", "arrival_position_error_m", "settle_time_s",
             "rms_tracking_error_m", "max_tracking_error_m", "replans", "planned_duration_s",
             "lead_s", "lead_source")  # fmt: skip
-    row = {"test": name or os.environ.get("PYTEST_CURRENT_TEST", "?"), "autopilot": result.autopilot}
+    test = name or os.environ.get("PYTEST_CURRENT_TEST", "?")
+    row = {"test": test, "autopilot": result.autopilot}
     row.update({k: s.get(k) for k in keys})
     with open(path, "a", encoding="utf-8") as f:
         f.write(json.dumps(row) + "\n")
+
+
+def bound_violations(result: FlightResult) -> list[str]:
+    """The bounds a flight breaks (empty: within all of them)."""
+    s = result.summary
+
+    def over(key: str, bound: float) -> bool:
+        return s.get(key) is None or s[key] > bound
+
+    out = []
+    if s["status"] != "ok" or result.exit_code != 0:
+        out.append(f"status {s['status']} (exit {result.exit_code}): {result.message}")
+    if over("arrival_position_error_m", ARRIVAL_POSITION_M):
+        out.append(f"arrival error {s.get('arrival_position_error_m')} > {ARRIVAL_POSITION_M}")
+    if over("final_position_error_m", FINAL_POSITION_M[result.autopilot]):
+        out.append(f"final error {s.get('final_position_error_m')}")
+    if over("rms_tracking_error_m", RMS_TRACKING_M):
+        out.append(f"RMS tracking {s.get('rms_tracking_error_m')} > {RMS_TRACKING_M}")
+    if s["replans"] > MAX_REPLANS:
+        out.append(f"{s['replans']} replans")
+    return out
 
 
 def assert_bounds(result: FlightResult) -> None:
     s = result.summary
     log_flight(result)
     text = json.dumps(s, allow_nan=False)  # the whole summary in the failure message
-    assert s["status"] == "ok", f"{result.message}: {text}"
-    assert result.exit_code == 0
-    assert s["arrival_position_error_m"] <= ARRIVAL_POSITION_M, text
+    assert bound_violations(result) == [], text
     assert s["settle_time_s"] is not None and s["settle_time_s"] >= 0.0, text
-    assert s["final_position_error_m"] <= FINAL_POSITION_M[result.autopilot], text
-    assert s["rms_tracking_error_m"] <= RMS_TRACKING_M, text
-    assert s["replans"] <= MAX_REPLANS, text
     iv = s["setpoint_interval_s"]
     assert set(iv) == {"p50", "p99", "max"} and iv["p50"] > 0, text  # measured, not bounded
 

@@ -90,7 +90,7 @@ def test_px4_dump_maps_to_si_with_margins() -> None:
     assert lim.max_horizontal_speed_m_s == pytest.approx(12.0 * 0.9)
     assert lim.max_climb_speed_m_s == pytest.approx(3.0 * 0.9)
     assert lim.max_descent_speed_m_s == pytest.approx(1.5 * 0.9)
-    assert lim.max_horizontal_accel_m_s2 == 3.0  # MPC_ACC_HOR (< MPC_ACC_HOR_MAX 5)
+    assert lim.max_horizontal_accel_m_s2 == pytest.approx(3.0 * 0.8)  # MPC_ACC_HOR (< _MAX 5)
     assert env.sources["max_horizontal_accel_m_s2"] == "autopilot:MPC_ACC_HOR"
     assert lim.max_up_accel_m_s2 == 4.0 and lim.max_down_accel_m_s2 == 3.0
     assert lim.max_tilt_deg == pytest.approx(36.0)  # MPC_TILTMAX_AIR 45 deg, saturated at 46-48

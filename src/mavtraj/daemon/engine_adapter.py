@@ -268,9 +268,7 @@ class FlyAdapterEngine:
         )
         # the profile's limits are one layer of every flight's envelope (fly() combines them
         # with the autopilot's, read at engage, and the config's)
-        self._profile = (
-            load_vehicle(cfg.flight.vehicle) if cfg.flight.vehicle is not None else None
-        )
+        self._profile = load_vehicle(cfg.flight.vehicle) if cfg.flight.vehicle is not None else None
         self._policy = EnginePolicy(allow_arm=cfg.flight.allow_arm, fence=cfg.geofence)
         self._link = _StoppableLink(link_factory(cfg))
         self._lock = threading.Lock()
