@@ -1053,8 +1053,11 @@ class _Flight:
         if self.arrival.fly_through and now <= self.arrival.deadline_s():
             # passed through the goal at speed; the stream holds the goal: hand over only once
             # the vehicle has come back to rest there (a hand-over holds where it is)
-            v = self._prev[2] if self._prev is not None else None
-            if v is None or math.hypot(*v) > opts.arrival.speed_m_s:
+            prev = self._prev
+            if prev is None:
+                return False
+            far = math.dist(prev[1], opts.goal_position_ned_m) > opts.arrival.radius_m
+            if far or math.hypot(*prev[2]) > opts.arrival.speed_m_s:
                 return False
         # hold_s None: the "hold" phase goes on holding the goal
         return now >= t_end + (opts.hold_s if opts.hold_s is not None else 0.0)

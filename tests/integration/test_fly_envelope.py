@@ -55,11 +55,15 @@ def test_issue_flights_arrive_within_the_envelope(autopilot, flight):
 
 @pytest.mark.parametrize("autopilot", sorted(MOCKS))
 def test_without_the_autopilot_envelope_the_same_flight_fails(autopilot):
-    """The mock is hard enough: the README's flight planned at the profile's limits alone
-    (``--no-autopilot-limits``: the plan the issue saw fail on the real autopilots) breaks the
-    bounds the same flight meets with the envelope (test_fly_px4/test_fly_ardupilot)."""
+    """The mock is hard enough: a flight planned at the profile's limits alone
+    (``--no-autopilot-limits``: the plans the issue saw fail on the real autopilots) breaks the
+    bounds the same flight meets with the envelope (here and in test_fly_px4)."""
     mock_cls, link = MOCKS[autopilot]
-    goal_p, goal_v = (10.0, 2.0, -5.0), (0.0, 2.0, 0.0)
+    # PX4: the README's flight (ends 0.45 m off moving); ArduCopter: the 30 m leg (its shaper
+    # lags a plan beyond WPNAV_ACCEL/PSC_JERK_XY: RMS 0.66 m)
+    goal_p, goal_v = (
+        ((10.0, 2.0, -5.0), (0.0, 2.0, 0.0)) if autopilot == "px4" else FLIGHTS["leg-30m"]
+    )
     with mock_cls(options=MockOptions(speedup=SPEEDUP)) as mock:
         r = run(
             link(mock),

@@ -27,12 +27,11 @@ PROFILE = load_vehicle(PROFILE_PATH)
 
 # Bounds (positions; setpoint timing is measured in benchmarks/, not asserted here: a loaded
 # machine must not fail a flight test). Issue 8: arrive (``ok``, settled) within 0.3 m with at
-# most one replan. The error at the *planned* arrival time (final_position_error_m) is bounded
-# from the calibrated mocks' measurements (README, "Tracking on the calibrated mocks"): the
-# PX4 mock ends rest-to-rest flights 0.17-0.32 m off at the planned time (its position
-# controller lags the deceleration), so 0.4 m there; ArduCopter's shaper ends within 0.13 m.
+# most one replan, and 0.3 m off at the *planned* arrival time (final_position_error_m). Measured
+# (README, "Tracking on the calibrated mocks"): PX4 mock 0.01-0.27 m at the planned arrival,
+# ArduCopter mock 0.01-0.07 m.
 ARRIVAL_POSITION_M = 0.3
-FINAL_POSITION_M = {"px4": 0.4, "ardupilot": 0.3}
+FINAL_POSITION_M = {"px4": 0.3, "ardupilot": 0.3}
 RMS_TRACKING_M = 0.5
 MAX_REPLANS = 1
 
