@@ -21,14 +21,12 @@ from mavtraj.solver import AeroDrag, Vehicle
 __all__ = [
     "DEFAULT_PROFILE",
     "Frame",
-    "Limit",
     "ProfileLimits",
     "VehicleProfile",
     "check_vehicle_value",
     "gravity_vector",
     "load_vehicle",
     "parse_vehicle",
-    "resolve_limits",
 ]
 
 Frame = Literal["enu", "ned"]
@@ -265,44 +263,3 @@ DEFAULT_PROFILE = VehicleProfile(
     gravity_m_s2=9.81,
     source="built-in",
 )
-
-
-@dataclass(frozen=True, slots=True)
-class Limit:
-    """A planning limit that applies, and where it came from (a flag, a profile, none)."""
-
-    value: float | None
-    source: str
-
-    def as_dict(self) -> dict[str, Any]:
-        return {"value": self.value, "source": self.source}
-
-
-_LIMIT_FLAGS = {
-    "max_speed_m_s": "--max-speed",
-    "max_thrust_n": "--max-thrust",
-    "max_tilt_deg": "--max-tilt",
-}
-
-
-def resolve_limits(
-    profile: VehicleProfile | None,
-    overrides: dict[str, float | None] | None = None,
-    *,
-    no_limits: bool = False,
-) -> dict[str, Limit]:
-    """The speed, thrust and tilt limits that apply: a flag (``overrides``, keyed by the
-    profile's field names) wins over the profile; ``no_limits`` drops the profile's."""
-    out: dict[str, Limit] = {}
-    for key, flag in _LIMIT_FLAGS.items():
-        given = (overrides or {}).get(key)
-        if given is not None:
-            out[key] = Limit(check_vehicle_value(key, given, flag), flag)
-            continue
-        value = None if profile is None or no_limits else getattr(profile, key)
-        if value is not None:
-            assert profile is not None
-            out[key] = Limit(float(value), f"profile {profile.source}")
-        else:
-            out[key] = Limit(None, "--no-limits" if no_limits else "none")
-    return out

@@ -13,10 +13,10 @@ from typing import Any
 import numpy as np
 
 from mavtraj.cli_paths import PLOT_EXTENSIONS, check_output_path
-from mavtraj.config import Frame, VehicleProfile, check_vehicle_value, load_vehicle, resolve_limits
+from mavtraj.config import Frame, VehicleProfile, check_vehicle_value, load_vehicle
 from mavtraj.errors import InvalidInputError
 from mavtraj.fly import strict_json_value
-from mavtraj.solver import BoundaryState, Problem, Solution, Vehicle, solve
+from mavtraj.solver import BoundaryState, Limits, Problem, Solution, Vehicle, solve
 
 __all__ = ["add_parser", "check_problem_dict", "parse_floats"]
 
@@ -228,6 +228,54 @@ def _envelope(args: argparse.Namespace) -> dict[str, float]:
     return out
 
 
+_FLAG_SOURCES = {
+    "max_speed_m_s": "--max-speed",
+    "max_thrust_n": "--max-thrust",
+    "max_tilt_deg": "--max-tilt",
+    "max_horizontal_speed_m_s": "--max-horizontal-speed",
+    "max_climb_speed_m_s": "--max-climb-speed",
+    "max_descent_speed_m_s": "--max-descent-speed",
+    "max_horizontal_accel_m_s2": "--max-horizontal-accel",
+    "max_up_accel_m_s2": "--max-up-accel",
+    "max_down_accel_m_s2": "--max-down-accel",
+}
+
+
+def _resolved_limits(args: argparse.Namespace) -> Any:
+    """The plan's limits: the profile's ``[vehicle]`` max_speed/max_thrust/max_tilt (unless
+    --no-limits) and the flags, the tightest of each with its source, by the one resolution of
+    ``plan`` and ``fly`` (:func:`mavtraj.envelope.combine_limits`). ``plan`` solves the
+    vehicle's problem (the paper's); the profile's ``[limits]`` table and the autopilot's
+    envelope are flight limits, applied by ``fly``."""
+    from mavtraj.envelope import PlanningLimits, combine_limits
+
+    base = load_vehicle(args.vehicle) if args.vehicle else None
+    flags = PlanningLimits(
+        max_speed_m_s=args.max_speed,
+        max_thrust_n=args.max_thrust,
+        max_tilt_deg=args.max_tilt,
+        max_horizontal_speed_m_s=getattr(args, "max_horizontal_speed", None),
+        max_climb_speed_m_s=getattr(args, "max_climb_speed", None),
+        max_descent_speed_m_s=getattr(args, "max_descent_speed", None),
+        max_horizontal_accel_m_s2=getattr(args, "max_horizontal_accel", None),
+        max_up_accel_m_s2=getattr(args, "max_up_accel", None),
+        max_down_accel_m_s2=getattr(args, "max_down_accel", None),
+    )
+    profile = None
+    if base is not None and not args.no_limits:
+        profile = PlanningLimits(
+            max_speed_m_s=base.max_speed_m_s,
+            max_thrust_n=base.max_thrust_n,
+            max_tilt_deg=base.max_tilt_deg,
+        )
+    return combine_limits(
+        profile=profile,
+        flags=flags,
+        flag_sources=_FLAG_SOURCES,
+        profile_source=f"profile {base.source}" if base is not None else "profile",
+    )
+
+
 def _profile(args: argparse.Namespace) -> VehicleProfile:
     if args.vehicle:
         prof = load_vehicle(args.vehicle)
@@ -313,17 +361,17 @@ def _problem(args: argparse.Namespace) -> tuple[Problem, VehicleProfile | None]:
                 f"--wind item {i} must be within ±{MAX_WIND_M_S:g} m/s, got {w!r}"
             )
     veh = prof.vehicle(frame, (wind[0], wind[1], wind[2]))
+    for key, v in _envelope(args).items():  # the solver's own checks, named by the flag
+        Limits(**{key: v})
+    kw = _resolved_limits(args).limits.as_solver_kwargs()
     return (
         Problem(
             _state("--from", args.start),
             _state("--to", args.goal),
             veh,
             args.duration,
-            prof.max_speed_m_s,
-            prof.max_thrust_n,
-            args.method,
-            max_tilt_deg=prof.max_tilt_deg,
-            **_envelope(args),
+            method=args.method,
+            **kw,
         ),
         prof,
     )
@@ -449,15 +497,7 @@ def _report(args: argparse.Namespace, sol: Solution, prof: VehicleProfile | None
     out["frame"] = args.frame if prof is not None else "caller's (see problem.vehicle.gravity_m_s2)"
     if prof is not None:
         out["vehicle"] = prof.name
-        out["limits"] = {
-            k: v.as_dict()
-            for k, v in resolve_limits(
-                prof if not args.no_limits else None,
-                {"max_speed_m_s": args.max_speed, "max_thrust_n": args.max_thrust,
-                 "max_tilt_deg": args.max_tilt},
-                no_limits=args.no_limits,
-            ).items()
-        }  # fmt: skip
+        out["limits"] = _resolved_limits(args).to_json()
     plot_error = None
     if args.plot and sol.trajectory is not None:
         from mavtraj.plots import plot_solution
