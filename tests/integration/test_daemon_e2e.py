@@ -3,9 +3,9 @@
 goal and prints `mavtraj fly`'s summary.
 
 The flight is timed on the mock's clock (the daemon's link follows the sped-up autopilot
-clock); the only wall-clock numbers are generous waits, never assertions. As the existing
-flight tests do, the config sets flight.max_tilt_deg = 30: the mocks cannot yet follow the
-shipped profile's free-time optimum (its tilt exceeds the mock's 35 deg limit).
+clock); the only wall-clock numbers are generous waits, never assertions. As the flight
+tests do, it flies the shipped profile with default settings: `fly()` reads the autopilot's
+envelope at engage and plans inside it.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ def test_goto_arm_wait_json_reaches_the_goal_on_the_px4_mock(d, capsys):
             d / "daemon.toml",
             sock,
             f"udpout:127.0.0.1:{mock.port}",
-            flight=f'vehicle = "{PROFILE}"\nallow_arm = true\nmax_tilt_deg = 30.0\n',
+            flight=f'vehicle = "{PROFILE}"\nallow_arm = true\n',
         )
         with daemon(cfg, sock, "--record", str(rec), "--log-format", "json") as proc:
             proc.wait_state(sock, "idle")  # the autopilot is identified and has a position

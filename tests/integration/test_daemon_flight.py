@@ -1,8 +1,8 @@
 """The daemon's flight requests on the mocks (real `mavtraj daemon` processes, real loopback
 MAVLink): a waypoint list on ArduPilot, unaffected by bad clients meanwhile; on PX4 a hold
 request mid-flight, then SIGTERM mid-flight, each leaving the vehicle holding. Timing on the
-mocks' clock; waits are generous upper bounds, never assertions. max_tilt_deg = 30 as in the
-flight tests (see test_daemon_e2e).
+mocks' clock; waits are generous upper bounds, never assertions. The shipped profile with
+default settings, as in the flight tests (the envelope is read at engage).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from sitl_mocks import ArduPilotMock, MockOptions, Px4Mock
 from tests.integration.daemon_support import PROFILE, daemon, request, write_config
 from tests.integration.test_fly_support import FINAL_POSITION_M, SPEEDUP
 
-FLIGHT = f'vehicle = "{PROFILE}"\nallow_arm = true\nmax_tilt_deg = 30.0\n'
+FLIGHT = f'vehicle = "{PROFILE}"\nallow_arm = true\n'
 
 
 @pytest.fixture

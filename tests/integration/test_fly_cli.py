@@ -8,13 +8,18 @@ from pymavlink import mavutil
 
 from mavtraj.cli import main
 from sitl_mocks import MockOptions, Px4Mock
-from tests.integration.test_fly_support import FINAL_POSITION_M, RMS_TRACKING_M, SPEEDUP
+from tests.integration.test_fly_support import (
+    ARRIVAL_POSITION_M,
+    FINAL_POSITION_M,
+    RMS_TRACKING_M,
+    SPEEDUP,
+)
 
 KEYS = [
     "status", "planned_duration_s", "actual_duration_s", "cost", "final_position_error_m",
     "final_velocity_error_m_s", "max_tracking_error_m", "rms_tracking_error_m",
     "setpoint_interval_s", "overruns", "replans", "stalls", "telemetry_rejected", "limits",
-    "record",
+    "arrival_position_error_m", "settle_time_s", "lead_s", "lead_source", "record",
 ]  # fmt: skip
 
 
@@ -32,7 +37,9 @@ def test_fly_json_and_record(tmp_path, capsys):
     assert set(s["setpoint_interval_s"]) == {"p50", "p99", "max"}
     assert s["status"] == "ok"
     assert s["final_position_error_m"] <= FINAL_POSITION_M
+    assert s["arrival_position_error_m"] <= ARRIVAL_POSITION_M
     assert s["rms_tracking_error_m"] <= RMS_TRACKING_M
+    assert s["limits"]["max_horizontal_accel_m_s2"]["source"] == "autopilot:MPC_ACC_HOR"
     assert s["record"]["messages"] > 100 and s["record"]["error"] is None
 
     # the tlog is a standard one: pymavlink reads both directions back

@@ -31,7 +31,7 @@ PROFILE = load_vehicle(PROFILE_PATH)
 # (README, "Tracking on the calibrated mocks"): PX4 mock 0.01-0.27 m at the planned arrival,
 # ArduCopter mock 0.01-0.07 m.
 ARRIVAL_POSITION_M = 0.3
-FINAL_POSITION_M = {"px4": 0.3, "ardupilot": 0.3}
+FINAL_POSITION_M = 0.3
 RMS_TRACKING_M = 0.5
 MAX_REPLANS = 1
 
@@ -103,7 +103,7 @@ def bound_violations(result: FlightResult) -> list[str]:
         out.append(f"status {s['status']} (exit {result.exit_code}): {result.message}")
     if over("arrival_position_error_m", ARRIVAL_POSITION_M):
         out.append(f"arrival error {s.get('arrival_position_error_m')} > {ARRIVAL_POSITION_M}")
-    if over("final_position_error_m", FINAL_POSITION_M[result.autopilot]):
+    if over("final_position_error_m", FINAL_POSITION_M):
         out.append(f"final error {s.get('final_position_error_m')}")
     if over("rms_tracking_error_m", RMS_TRACKING_M):
         out.append(f"RMS tracking {s.get('rms_tracking_error_m')} > {RMS_TRACKING_M}")
