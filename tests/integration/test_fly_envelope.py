@@ -12,6 +12,7 @@ import json
 
 import pytest
 
+from mavtraj.arrival import EXIT_NOT_ARRIVED, ArrivalConfig
 from mavtraj.lead import LeadPolicy
 from sitl_mocks import ArduPilotMock, MockOptions, Px4Mock
 from tests.integration.test_fly_support import (
@@ -89,3 +90,20 @@ def test_lead_is_reported_and_a_fixed_lead_is_flown():
         )
     assert_bounds(r)
     assert r.summary["lead_s"] == 0.2 and r.summary["lead_source"] == "flag"
+
+
+def test_a_flight_that_does_not_settle_is_not_arrived_exit_7_and_handed_over():
+    opts = MockOptions(speedup=SPEEDUP, start_airborne=True, start_position_ned_m=(0.0, 0.0, -4.0))
+    with Px4Mock(options=opts) as mock:
+        r = run(
+            px4_link(mock),
+            goal_position_m=(2.0, 0.0, -4.0),
+            arrival=ArrivalConfig(radius_m=0.001, settle_s=0.5, timeout_s=1.0),  # unreachable
+        )
+        assert mock.truth().mode == "HOLD"  # held the goal, then handed over
+    s = r.summary
+    assert s["status"] == "not_arrived" and r.exit_code == EXIT_NOT_ARRIVED == 7
+    assert "not arrived" in r.message
+    assert s["settle_time_s"] is None
+    assert s["arrival_position_error_m"] is not None and s["arrival_position_error_m"] > 0.001
+    json.dumps(s, allow_nan=False)  # strict JSON

@@ -34,6 +34,9 @@ def test_mavsdk_backend_from_the_ground_and_stops_its_resend():
         link = MavsdkLink(f"udpout:127.0.0.1:{mock.port}")
         r = run(link, goal_position_m=(4.0, 1.0, -3.0), max_speed_m_s=4.0, takeoff_alt_m=2.0)
         assert_bounds(r)
+        # no PARAM client in this backend: planned at PX4's stock envelope, and said so
+        src = r.summary["limits"]["max_horizontal_accel_m_s2"]["source"]
+        assert src == "stock (backend has no PARAM client):MPC_ACC_HOR"
         assert mock.truth().mode == "HOLD"  # Offboard.stop(): explicit hand-over
         # MAVSDK's own 20 Hz resend is over, too: nothing arrives any more
         assert setpoints_stopped(mock, settle_s=0.5) and no_stream_threads()
