@@ -48,7 +48,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterator, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from types import FrameType
 from typing import Any
 
@@ -633,6 +633,33 @@ class _Flight:
             log.info("envelope parameters the autopilot lacks: %s", ", ".join(env.missing))
         return env
 
+    def _admit_start_speed(self, lim: PlanningLimits, v0: Vec3) -> PlanningLimits:
+        """A replan (or a hold) from a state already faster than a speed limit (a gust, a
+        stall, a vehicle that overshot): no plan can start inside it, so that limit is raised
+        to the start's speed for this plan (the plan then slows down; accelerations and tilt
+        stay as they are). ``v0`` in the planning frame."""
+        g = np.asarray(getattr(self.vehicle, "gravity_m_s2", (0.0, 0.0, 9.81)), dtype=float)
+        gn = float(np.linalg.norm(g))
+        v = np.asarray(v0, dtype=float)
+        down = float(v @ g / gn) if gn > 0 else 0.0  # along gravity: descent
+        horiz = float(np.linalg.norm(v - down * g / gn)) if gn > 0 else float(np.linalg.norm(v))
+        start = {
+            "max_speed_m_s": float(np.linalg.norm(v)),
+            "max_horizontal_speed_m_s": horiz,
+            "max_descent_speed_m_s": max(down, 0.0),
+            "max_climb_speed_m_s": max(-down, 0.0),
+        }
+        raised: dict[str, float] = {}
+        for name, value in start.items():
+            cur = getattr(lim, name)
+            if cur is not None and value >= cur:
+                raised[name] = value * 1.05 + 0.05
+        if not raised:
+            return lim
+        log.warning("the vehicle is faster than %s at the plan's start: raised to %s for this "
+                    "plan", ", ".join(raised), raised)  # fmt: skip
+        return replace(lim, **raised)
+
     def _solve(self, p0: Vec3, v0: Vec3, goal_p_ned: Vec3, goal_v_ned: Vec3, main: bool) -> Any:
         """Solve in the planning frame (NED, or ENU converted here and nowhere else), within
         :meth:`planning_limits`."""
@@ -651,7 +678,7 @@ class _Flight:
                 remaining = self.legs[0][0] + self.opts.duration_s - self._now()
                 duration = remaining if remaining > 0.5 else None
         start, goal = BoundaryState(p0, v0), BoundaryState(goal_p, goal_v)
-        lim = self.planning_limits()
+        lim = self._admit_start_speed(self.planning_limits(), v0)
         sol = solve(start, goal, self.vehicle, duration, limits=lim.to_solver_limits())
         if sol.status == "infeasible" and duration is not None and self.legs:
             # a replan cannot keep the arrival time within the envelope: the cheapest one that is

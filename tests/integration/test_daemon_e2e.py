@@ -27,7 +27,8 @@ from tests.integration.test_fly_support import FINAL_POSITION_M, RMS_TRACKING_M,
 FLY_KEYS = {
     "status", "planned_duration_s", "actual_duration_s", "cost", "final_position_error_m",
     "final_velocity_error_m_s", "max_tracking_error_m", "rms_tracking_error_m",
-    "setpoint_interval_s", "overruns", "replans",
+    "setpoint_interval_s", "overruns", "replans", "stalls", "telemetry_rejected", "limits",
+    "arrival_position_error_m", "settle_time_s", "lead_s", "lead_source",
 }  # fmt: skip
 
 

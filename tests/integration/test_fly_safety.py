@@ -57,17 +57,17 @@ def fly_cli(mock: Any, *extra: str) -> int:
 def reboot_on_first_mode_change(mock: Any) -> None:
     """The autopilot reboots the moment the engagement asks for OFFBOARD/GUIDED (a brown-out,
     a watchdog reset): it comes back disarmed. Deterministic: triggered by the request."""
-    original = mock._dispatch_command
+    original = mock.commands.dispatch  # the mock's command service (sitl_mocks/commands.py)
     fired = []
 
-    def dispatch(msg: Any, command: int, p: tuple[float, ...]) -> None:
-        if command == M.MAV_CMD_DO_SET_MODE and not fired:
+    def dispatch(cmd: Any) -> None:
+        if cmd.command == M.MAV_CMD_DO_SET_MODE and not fired:
             fired.append(1)
             mock._begin_reboot()
             return  # lost in the reboot
-        original(msg, command, p)
+        original(cmd)
 
-    mock._dispatch_command = dispatch
+    mock.commands.dispatch = dispatch
 
 
 # ------------------------------------------------------------------ 1. never arm unasked
@@ -120,7 +120,7 @@ def test_fly_applies_the_profile_limits_like_plan(tmp_path, capsys):
         (-5.0, "10,0,-0.5", "--allow-below"),  # 0.5 m above home: under the 1 m floor
         (-5.0, "2000,0,-5", "--max-distance"),
         (-5.0, "1e200,0,-5", "--max-distance"),
-        (-3.0, "6,0,-1.5,0,0,-4", "dips"),  # arrive climbing at 4 m/s: comes from below
+        (-3.0, "6,0,-1.5,0,0,-2.5", "dips"),  # arrive climbing 2.5 m/s: from below
     ],
     ids=["underground", "under-the-floor", "too-far", "absurd", "path-dips"],
 )

@@ -109,6 +109,13 @@ EMPTY_SUMMARY: dict[str, Any] = {
     "setpoint_interval_s": {"p50": None, "p99": None, "max": None},
     "overruns": 0,
     "replans": 0,
+    "stalls": 0,
+    "telemetry_rejected": 0,
+    "limits": {},
+    "arrival_position_error_m": None,
+    "settle_time_s": None,
+    "lead_s": None,
+    "lead_source": None,
 }
 
 # Why a flight stopped when the daemon stopped it (FlightEnded.status, exit code).
