@@ -3,9 +3,9 @@
 goal and prints `mavtraj fly`'s summary.
 
 The flight is timed on the mock's clock (the daemon's link follows the sped-up autopilot
-clock); the only wall-clock numbers are generous waits, never assertions. As the existing
-flight tests do, the config sets flight.max_tilt_deg = 30: the mocks cannot yet follow the
-shipped profile's free-time optimum (its tilt exceeds the mock's 35 deg limit).
+clock); the only wall-clock numbers are generous waits, never assertions. As the flight
+tests do, it flies the shipped profile with default settings: `fly()` reads the autopilot's
+envelope at engage and plans inside it.
 """
 
 from __future__ import annotations
@@ -28,7 +28,8 @@ from tests.integration.test_fly_support import FINAL_POSITION_M, RMS_TRACKING_M,
 FLY_KEYS = {
     "status", "planned_duration_s", "actual_duration_s", "cost", "final_position_error_m",
     "final_velocity_error_m_s", "max_tracking_error_m", "rms_tracking_error_m",
-    "setpoint_interval_s", "overruns", "replans",
+    "setpoint_interval_s", "overruns", "replans", "stalls", "telemetry_rejected", "limits",
+    "arrival_position_error_m", "settle_time_s", "lead_s", "lead_source",
 }  # fmt: skip
 
 
@@ -46,7 +47,7 @@ def test_goto_arm_wait_json_reaches_the_goal_on_the_px4_mock(d, capsys):
             d / "daemon.toml",
             sock,
             f"udpout:127.0.0.1:{mock.port}",
-            flight=f'vehicle = "{PROFILE}"\nallow_arm = true\nmax_tilt_deg = 30.0\n',
+            flight=f'vehicle = "{PROFILE}"\nallow_arm = true\n',
         )
         with daemon(cfg, sock, "--record", str(rec), "--log-format", "json") as proc:
             proc.wait_state(sock, "idle")  # the autopilot is identified and has a position
