@@ -1309,7 +1309,11 @@ class _Flight:
             else {"p50": None, "p99": None, "max": None},
             "overruns": stats.overruns if stats else 0,
             "replans": self.replans,
-            "stalls": self.streamer.stalls if self.streamer is not None else 0,
+            # The stream counts the stalls it noticed first; the monitor may notice one first
+            # (and freeze the stream itself): every stall in flight leads to one recovery.
+            "stalls": max(
+                self.streamer.stalls if self.streamer is not None else 0, self.stall_recoveries
+            ),
             "telemetry_rejected": int(getattr(self.link, "telemetry_rejected", 0)),
             "limits": self.limits_summary(),
             "arrival_position_error_m": None,
