@@ -34,6 +34,17 @@ __all__ = [
 G_SERIES_MAX_X = 0.5
 
 
+def _ieee_div(num: float, den: float) -> float:
+    """num / den as C computes it (the C kernel's twin): a Gramian that underflows to zero
+    (a duration like 1e-300 s) gives +-inf, not ZeroDivisionError; the caller then reports
+    the non-finite solution as infeasible."""
+    if den != 0.0:
+        return num / den
+    if num == 0.0 or math.isnan(num):
+        return math.nan
+    return math.copysign(math.inf, num) * math.copysign(1.0, den)
+
+
 def _series_coefficients(n: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
     # g11(x) = sum_{k>=2} (-1)^k (2^k - 2) x^(k-2) / (k+1)!
     # g12(x) = sum_{k>=1} (-1)^(k+1) (2^k - 1) x^(k-1) / (k+1)!
@@ -137,7 +148,7 @@ def exact_axes_py(
     a12 = tf * tf * g12
     a22 = tf * g22
     m2 = mass_kg * mass_kg
-    inv = m2 / (a11 * a22 - a12 * a12)
+    inv = _ieee_div(m2, a11 * a22 - a12 * a12)
     tf1 = tf * f1q
     # The three axes, unrolled (this is the hot path of a single solve).
     d1x = pf[0] - p0[0] - v0[0] * tf1
@@ -180,7 +191,7 @@ def exact_hamiltonian_dt_py(
     a12 = tf * tf * g12
     a22 = tf * g22
     m2 = mass_kg * mass_kg
-    inv = 1.0 / (a11 * a22 - a12 * a12)
+    inv = _ieee_div(1.0, a11 * a22 - a12 * a12)
     tf1 = tf * f1q
     h = 0.0
     dh = 0.0
