@@ -53,7 +53,11 @@ def test_own_recording_replays(
         )
         rc = main(
             ["fly", "--connect", conn, "--autopilot", autopilot, "--to", "60,20,-5", "--arm",
-             "--max-speed", "8", "--vehicle", str(prof), "--json", "--record", str(tlog)]
+             "--max-speed", "8", "--vehicle", str(prof), "--json", "--record", str(tlog),
+             # the recorded setpoints are what was streamed: with a lead they run ahead of the
+             # plan by lead x speed (0.8 m at 0.1 s, 8 m/s), so the replay's setpoint-vs-state
+             # tracking would not compare with the live error against the plan
+             "--lead", "0"]
         )  # fmt: skip
     live = json.loads(capsys.readouterr().out)
     assert rc == 0 and live["status"] == "ok"
